@@ -6,7 +6,10 @@ mm-Pose AWR1642 profile: 128 samples x 128 loops x 2 TX x 4 RX, i.e. 256
 chirps of 4 RX). The kernels are compiled (or loaded from the numba cache)
 and warmed up before timing. ``fft_bound`` times only the two batched
 ``scipy.fft`` transforms (range along samples, Doppler along loops) of the
-same complex64 cube: the floor an FFT-library chain would have.
+same complex64 cube: the floor a chain built on scipy's FFT would have.
+The chain's own range FFT uses FFTW when pyfftw is installed
+(``--fft-backend``, :mod:`fmcw.dsp.batched_fft`) and its Doppler FFT is a
+numba kernel, so it can come in under that bound.
 
 The target: chain median <= 1 ms per frame on one core and >= 5x the
 reference. The measurement runs in a child process with one thread for
@@ -15,7 +18,7 @@ numba, BLAS and OpenMP (scipy.fft is called with ``workers=1``), unless
 
 ``--json`` prints ``{"chain": {"median_ms", "p99_ms"}, "reference":
 {"median_ms", "p99_ms"}, "fft_bound": {"median_ms"}, "speedup",
-"stages": {name: median_ms}, ...}``.
+"stages": {name: median_ms}, "fft_backend", ...}``.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ def add_arguments(parser) -> None:
                         help="reference frames timed (default %(default)s)")
     parser.add_argument("--scene-frames", type=int, default=8, help="distinct simulated frames (default %(default)s)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--fft-backend", default="auto", choices=("auto", "fftw", "scipy"),
+                        help="the chain's range-FFT library (default: FFTW when pyfftw is installed)")
     parser.add_argument("--in-process", action="store_true", help="measure in this process (threads as they are)")
 
 
@@ -46,7 +51,7 @@ def _stats(times_s):
             "n": int(t.size)}
 
 
-def measure(cfg_path=None, frames=300, reference_frames=20, scene_frames=8, seed=0) -> dict:
+def measure(cfg_path=None, frames=300, reference_frames=20, scene_frames=8, seed=0, fft_backend="auto") -> dict:
     """Time the chain, the reference and the FFT bound; returns the result dict."""
     import time
 
@@ -62,7 +67,7 @@ def measure(cfg_path=None, frames=300, reference_frames=20, scene_frames=8, seed
     scene = make_scene("walk", seed=seed, clutter=True)
     sim = SceneSimulator(scene, cfg, seed=seed)
     adcs = [next(iter(sim.frame(k).values())) for k in range(max(1, scene_frames))]
-    chain = Chain(cfg)
+    chain = Chain(cfg, fft_backend=fft_backend)
     ref = ReferenceChain(cfg)
     for a in adcs:  # compile / load kernels, warm caches
         chain(a)
@@ -97,6 +102,7 @@ def measure(cfg_path=None, frames=300, reference_frames=20, scene_frames=8, seed
         "fft_bound": _stats(ftimes),
         "stages": {k: float(np.median(v) * 1e3) for k, v in stages.items()},
         "points_per_frame": float(np.mean(n_points)),
+        "fft_backend": chain.fft_backend,
         "config": {"source": str(cfg.source), "n_samples": int(cfg.n_samples), "n_loops": int(cfg.n_loops),
                    "n_tx": int(cfg.n_tx), "n_rx": int(cfg.n_rx), "chirps_per_frame": int(cfg.chirps_per_frame)},
         "threads": {v: os.environ.get(v) for v in _THREAD_VARS},
@@ -108,7 +114,7 @@ def measure(cfg_path=None, frames=300, reference_frames=20, scene_frames=8, seed
 
 def run(args) -> dict:
     kwargs = dict(cfg_path=args.cfg, frames=args.frames, reference_frames=args.reference_frames,
-                  scene_frames=args.scene_frames, seed=args.seed)
+                  scene_frames=args.scene_frames, seed=args.seed, fft_backend=args.fft_backend)
     if args.in_process:
         return measure(**kwargs)
     proc = run_single_threaded("bench.chain", "measure", kwargs)
@@ -125,7 +131,7 @@ def format_result(result: dict) -> str:
     lines = [
         f"profile {cfg['source']}: {cfg['n_samples']} samples x {cfg['chirps_per_frame']} chirps x {cfg['n_rx']} RX, "
         f"{result['points_per_frame']:.1f} points/frame",
-        f"chain      median {c['median_ms']:.3f} ms  p99 {c['p99_ms']:.3f} ms",
+        f"chain      median {c['median_ms']:.3f} ms  p99 {c['p99_ms']:.3f} ms   (range FFT: {result['fft_backend']})",
         f"reference  median {r['median_ms']:.3f} ms  p99 {r['p99_ms']:.3f} ms   speedup {result['speedup']:.1f}x",
         f"fft bound  median {f['median_ms']:.3f} ms  (two scipy.fft transforms of the cube)",
         "stages     " + "  ".join(f"{k} {v:.3f}" for k, v in result["stages"].items()) + "  (median ms)",

@@ -6,7 +6,7 @@ all buffers; then ``chain(adc)`` processes a frame with no allocation of
 frame-sized arrays::
 
     windowed, de-cluttered complex64 samples        (numba, "convert")
-    -> range FFT along samples                       (scipy.fft, one core, "range_fft")
+    -> range FFT along samples                       (FFTW or scipy.fft, one core, "range_fft")
     -> [calibDcRangeSig]
     -> Doppler FFT along loops + detection matrix    (numba, SIMD across range bins, "doppler")
     -> first CFAR pass over every cell               (numba, "cfar")
@@ -21,15 +21,15 @@ keyword. :mod:`fmcw.reference` is the same chain in plain numpy; the tests
 hold the two equal.
 
 Speed (``fmcw bench chain``, mm-Pose profile: 128 samples x 256 chirps x 4
-RX, one core, numba threads 1, ``scipy.fft`` workers 1; development VM with
-2 vCPUs of a 2 GHz AMD EPYC shared with other jobs, load ~5): median 1.13
-ms per frame, p99 ~6 ms, against 29 ms for the reference (26x) and 0.90 ms
-for the range and Doppler ``scipy.fft`` transforms alone. Stage medians:
-convert 0.08, range FFT 0.42, Doppler FFT + detection matrix 0.44, CFAR
-0.07, back end 0.08 ms. The two FFTs are ~75 % of the frame: the range FFT
-(along the contiguous sample axis) is pocketfft's, whose batched SIMD
-transposition numba does not beat; the Doppler FFT is the numba lane FFT
-of :mod:`fmcw.dsp._fft`, 0.1 ms faster than pocketfft along that axis.
+RX, one core, numba threads 1; development VM with 2 vCPUs of a 2 GHz AMD
+EPYC): median 0.86 ms per frame (p99 0.91 ms) against 14 ms for the
+reference (16x) and 0.88 ms for the range and Doppler ``scipy.fft``
+transforms alone. Stage medians: convert 0.08, range FFT 0.19 (FFTW,
+planned once on the chain's buffer; pocketfft takes 0.41 and the chain then
+1.08 ms), Doppler FFT + detection matrix 0.43, CFAR 0.07, back end 0.07 ms.
+The Doppler FFT is the numba lane FFT of :mod:`fmcw.dsp._fft`, faster than
+pocketfft or FFTW along that strided axis and fused with the windowing,
+clutter removal and detection-matrix accumulation.
 """
 
 from __future__ import annotations
@@ -39,11 +39,11 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.fft
 
 from .boards import SPEED_OF_LIGHT_MPS, Mounting, get_board
 from .dsp._fft import fft_plan, is_power_of_two, next_power_of_two
 from .dsp.angle import VirtualArray, board_for_config
+from .dsp.batched_fft import BatchedFft
 from .dsp._locate import _locate
 from .dsp.cfar import CfarParams, _cfar_rows, _kernel_args
 from .dsp.range_doppler import (
@@ -275,6 +275,9 @@ class Chain:
         FFT sizes (zero-padding); default the next powers of two.
     n_angle_fft : int
         Angle FFT size (default 64).
+    fft_backend : ``"auto"``, ``"fftw"`` or ``"scipy"``
+        Range-FFT library (:mod:`fmcw.dsp.batched_fft`): FFTW (the optional
+        pyfftw package; ``"auto"`` takes it when installed) or scipy's pocketfft.
     detection : ``"log2"`` or ``"power"``
         TI's detection matrix (sum of log2 magnitudes) or the linear sum of powers.
     cfar_pfa : float, optional
@@ -305,6 +308,8 @@ class Chain:
     ----------
     settings : ChainSettings
     array : fmcw.dsp.VirtualArray
+    fft_backend : str
+        The range-FFT backend in use, ``"fftw"`` or ``"scipy"``.
     timings : dict
         Seconds spent in each stage of :data:`STAGES` by the last frame.
 
@@ -318,7 +323,7 @@ class Chain:
     0
     """
 
-    def __init__(self, cfg, board=None, *, mounting=None, n_angle_fft=64, **options):
+    def __init__(self, cfg, board=None, *, mounting=None, n_angle_fft=64, fft_backend="auto", **options):
         self.cfg = cfg
         self.settings = s = _resolve(cfg, **options)
         if board is None:
@@ -334,7 +339,8 @@ class Chain:
         # buffers
         # one extra "loop": the windowed loop mean, for static clutter removal after the Doppler FFT
         extra = 1 if (s.clutter_removal and s.complex_adc) else 0
-        self._rin = np.empty((s.n_loops + extra, nv, s.n_range_fft), np.complex64)
+        self._range_fft = BatchedFft((s.n_loops + extra, nv, s.n_range_fft), fft_backend)
+        self._rin = self._range_fft.buffer
         self._declutter_late = bool(extra)
         self._wspec = window_spectrum(s.doppler_window, s.n_doppler)
         self._rin_f = self._rin.reshape(-1).view(np.float32)
@@ -375,6 +381,11 @@ class Chain:
         self._dc_sum = None if s.dc_bins is None else np.zeros((s.n_virtual, s.dc_bins.size), np.complex128)
         self._dc_count = 0
         self._dc_sig = None
+
+    @property
+    def fft_backend(self) -> str:
+        """The range-FFT backend in use: ``"fftw"`` or ``"scipy"``."""
+        return self._range_fft.backend
 
     @property
     def dc_signature(self):
@@ -467,7 +478,7 @@ class Chain:
         t0 = time.perf_counter()
         self._convert(x)
         t1 = time.perf_counter()
-        xr = scipy.fft.fft(self._rin, axis=-1, overwrite_x=True, workers=1)
+        xr = self._range_fft()
         if s.dc_bins is not None:
             self._dc_calibrate(xr)
         t2 = time.perf_counter()

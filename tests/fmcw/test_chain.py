@@ -9,6 +9,7 @@ from fmcw.boards import Mounting, get_board
 from fmcw.chain import STAGES, Chain
 from fmcw.config import RadarConfig
 from fmcw.dsp import CfarParams, rcs_calibration_db, ti_threshold_log2
+from fmcw.dsp.batched_fft import fftw_available
 from fmcw.errors import ParameterError
 from fmcw.pointcloud import POINT_FIELDS, PointCloud
 from fmcw.reference import ReferenceChain
@@ -184,6 +185,14 @@ def scene_adc(cfg):
 ], ids=lambda o: ",".join(sorted(o)) or "profile")
 def test_fast_chain_equals_reference(cfg, scene_adc, opts):
     assert_same_cloud(Chain(cfg, **opts)(scene_adc, 3, 1.5), ReferenceChain(cfg, **opts)(scene_adc, 3, 1.5))
+
+
+@pytest.mark.parametrize("backend", ["scipy", pytest.param("fftw", marks=pytest.mark.skipif(
+    not fftw_available(), reason="pyfftw not installed"))])
+def test_fast_chain_equals_reference_with_either_fft_backend(cfg, scene_adc, backend):
+    chain = Chain(cfg, fft_backend=backend)
+    assert chain.fft_backend == backend
+    assert_same_cloud(chain(scene_adc, 3, 1.5), ReferenceChain(cfg)(scene_adc, 3, 1.5))
 
 
 def test_fast_equals_reference_three_tx_and_dc_calibration():
