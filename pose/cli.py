@@ -138,6 +138,8 @@ def register(sub) -> None:
     p.add_argument("points", help="point-cloud NPZ (fmcw.pointcloud.save_npz layout; r2_* arrays for R-2)")
     p.add_argument("-o", "--output", required=True, help="NPZ to write: joints_m (n, 25, 3), frame_index, timestamp_s")
     p.add_argument("--power-field", default="rcs_db", choices=("rcs_db", "snr_db", "power_db", "rcs_dbsm"))
+    p.add_argument("--r2", default=None, metavar="R2_POINTS.npz",
+                   help="R-2 (elevation radar) clouds in a second NPZ, e.g. its `fmcw process` output in world axes")
     p.add_argument("--tolerance-s", type=float, default=0.05, help="R-1/R-2 frame association tolerance")
     p.set_defaults(func=_predict)
 
@@ -235,7 +237,7 @@ def _predict(args) -> int:
 
     model = load_checkpoint(args.model)
     clouds, clouds_r2, index, stamps = load_points(args.points, power_field=args.power_field,
-                                                   tolerance_s=args.tolerance_s)
+                                                   tolerance_s=args.tolerance_s, r2_path=args.r2)
     if model.encoder is None:
         joints = model.baseline(len(clouds))
     else:

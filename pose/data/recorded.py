@@ -117,8 +117,12 @@ def is_recording(path) -> bool:
     return (p.is_file() and p.suffix == ".npz") or (p.is_dir() and any(p.glob("*.npz")))
 
 
-def load_points(path, *, power_field: str = "rcs_db", tolerance_s: float = 0.05):
+def load_points(path, *, power_field: str = "rcs_db", tolerance_s: float = 0.05, r2_path=None):
     """Read only the radar part of an NPZ (a recording, or a ``save_npz`` file).
+
+    R-2's clouds come from the ``r2_*`` arrays of ``path``, or from a second
+    ``save_npz`` file ``r2_path`` (e.g. the elevation radar's ``fmcw process``
+    output, in world axes), not both.
 
     Returns
     -------
@@ -135,8 +139,13 @@ def load_points(path, *, power_field: str = "rcs_db", tolerance_s: float = 0.05)
     data = _read(path)
     clouds, stamps, index = _clouds_from(data, "", power_field, path)
     clouds_r2 = None
-    if "r2_frame_offsets" in data:
+    if r2_path is not None and "r2_frame_offsets" in data:
+        raise DatasetError(f"{path} already holds R-2 clouds (r2_* arrays); do not also give {r2_path}")
+    if r2_path is not None:
+        c2, t2, _ = _clouds_from(_read(r2_path), "", power_field, r2_path)
+    elif "r2_frame_offsets" in data:
         c2, t2, _ = _clouds_from(data, "r2_", power_field, path)
+    if r2_path is not None or "r2_frame_offsets" in data:
         r, s = associate(stamps, t2, tolerance_s)
         pick = np.full(len(clouds), -1, np.int64)
         pick[r] = s

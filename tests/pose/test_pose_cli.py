@@ -63,3 +63,33 @@ def test_bad_data_exits_2(tmp_path, capsys):
     assert main(["pose", "train", "--data", str(tmp_path / "nothing"), "-o", str(tmp_path / "m.pt")]) == 2
     assert "neither a dataset name" in capsys.readouterr().err
     assert main(["pose", "train", "--data", "mars", "--subjects", "x", "-o", str(tmp_path / "m.pt")]) == 2
+
+
+def test_predict_two_radars_from_two_files(tmp_path, capsys):
+    """R-2 clouds given with --r2 (as two `fmcw process` outputs) == the same clouds as r2_* arrays of one file."""
+    rng = np.random.default_rng(3)
+    r1 = _recording(tmp_path / "r1.npz", n=40, seed=3)
+    r2 = [PointCloud.from_fields(frame=c.frame, timestamp_s=c.timestamp_s + 0.004, x_m=c.points["x_m"],
+                                 y_m=c.points["y_m"], z_m=c.points["z_m"] + rng.normal(scale=0.05, size=len(c)),
+                                 rcs_db=c.points["rcs_db"], velocity_mps=c.points["velocity_mps"]) for c in r1]
+    with np.load(tmp_path / "r1.npz", allow_pickle=False) as z:
+        joints, stamps = z["skeleton_joints_m"], z["skeleton_timestamp_s"]
+    both = tmp_path / "both.npz"
+    save_recording(both, r1, joints, stamps, clouds_r2=r2, subject=1)
+    model = tmp_path / "m2.pt"
+    assert main(["pose", "train", "--data", str(both), "--model", "mmpose", "--epochs", "1", "--seed", "1",
+                 "--quiet", "-o", str(model)]) == 0
+    capsys.readouterr()
+    p1, p2 = tmp_path / "p1.npz", tmp_path / "p2.npz"
+    save_npz(p1, r1)
+    save_npz(p2, r2)
+    assert main(["pose", "predict", str(model), str(p1), "--r2", str(p2), "-o", str(tmp_path / "a.npz")]) == 0
+    assert main(["pose", "predict", str(model), str(both), "-o", str(tmp_path / "b.npz")]) == 0
+    with np.load(tmp_path / "a.npz") as a, np.load(tmp_path / "b.npz") as b:
+        assert a["joints_m"].shape == (40, 25, 3)
+        np.testing.assert_array_equal(a["joints_m"], b["joints_m"])
+    # without R-2 the two-radar model refuses; R-2 given twice is refused
+    assert main(["pose", "predict", str(model), str(p1), "-o", str(tmp_path / "c.npz")]) == 2
+    assert "R-2" in capsys.readouterr().err
+    assert main(["pose", "predict", str(model), str(both), "--r2", str(p2), "-o", str(tmp_path / "d.npz")]) == 2
+    assert "already holds R-2" in capsys.readouterr().err
