@@ -23,7 +23,13 @@ Variants of the same trained network:
 ``fused_int8_torchscript``
     the two branches' convolutions merged into grouped convolutions (one
     call per layer for both images; the same arithmetic), channels-last,
-    int8 linear layers, traced and frozen.
+    int8 linear layers, traced and frozen;
+``compressed``, ``compressed_int8_torchscript``
+    the low-rank network given with ``--compressed`` (``fmcw pose compress``
+    of ``--model``: factorised first dense layer and 64-channel
+    convolutions, calibrated and fine-tuned on training data), in eager
+    mode, and with int8 linear layers, traced and frozen. Included in the
+    default variants when ``--compressed`` is given.
 
 Batch-1 latency: ``--repeat`` calls after ``--warmup``; median and 99th
 percentile. Throughput: frames per second at batch 256. With ``--model``
@@ -40,7 +46,10 @@ import warnings
 
 import numpy as np
 
-__all__ = ["add_arguments", "run", "format_result"]
+__all__ = ["add_arguments", "run", "format_result", "DEFAULT_VARIANTS"]
+
+DEFAULT_VARIANTS = ("eager", "torchscript", "compile", "int8", "int8_torchscript", "fused_int8_torchscript",
+                    "lowrank128_int8_torchscript", "lowrank64_int8_torchscript")
 
 
 def add_arguments(parser) -> None:
@@ -48,12 +57,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--data", default=None, help="dataset for the accuracy cost (e.g. a MARS folder)")
     parser.add_argument("--subjects", default=None, help="subjects of --data, e.g. 1,3")
     parser.add_argument("--parts", default=None, help="parts of --data, e.g. test")
+    parser.add_argument("--compressed", default=None,
+                        help="low-rank checkpoint from `fmcw pose compress` of --model (variants compressed*)")
     parser.add_argument("--repeat", type=int, default=300, help="batch-1 calls timed per variant")
     parser.add_argument("--warmup", type=int, default=30)
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--variants", default="eager,torchscript,compile,int8,int8_torchscript,fused_int8_torchscript,"
-                        "lowrank128_int8_torchscript,lowrank64_int8_torchscript",
-                        help="comma-separated variants to run")
+    parser.add_argument("--variants", default=None,
+                        help="comma-separated variants to run (default: " + ",".join(DEFAULT_VARIANTS)
+                        + ", and compressed,compressed_int8_torchscript with --compressed)")
 
 
 def _time_batch1(fn, x, warmup, repeat):
@@ -132,21 +143,19 @@ def _low_rank(net, rank):
     return out.eval()
 
 
-def _variants(net, example, names):
-    import torch
-
+def _variants(net, example, names, compressed=None):
     out = {}
     for name in names:
         try:
             with warnings.catch_warnings():  # torch.jit and torch.ao announce their deprecation
                 warnings.simplefilter("ignore")
-                out[name] = _build(name, net, example)
+                out[name] = _build(name, net, example, compressed)
         except Exception as exc:  # noqa: BLE001 - a variant that cannot be built is reported, not fatal
             out[name] = exc
     return out
 
 
-def _build(name, net, example):
+def _build(name, net, example, compressed=None):
     """One variant of ``net`` (an eval-mode MmPoseNet), traced on ``example`` where it is traced."""
     import torch
     from torch.ao.quantization import quantize_dynamic
@@ -170,6 +179,13 @@ def _build(name, net, example):
         return int8(net)
     if name == "int8_torchscript":
         return frozen(int8(net))
+    if name.startswith("compressed"):
+        if compressed is None:
+            raise ValueError(f"variant {name!r} needs --compressed MODEL.pt")
+        if name == "compressed":
+            return compressed
+        if name == "compressed_int8_torchscript":
+            return frozen(int8(compressed))
     if name == "fused_int8_torchscript":
         return frozen(int8(_FusedBranches.build(net)))
     if name.startswith("lowrank") and name.endswith("_int8_torchscript"):
@@ -212,8 +228,16 @@ def run(args) -> dict:
             eval_x = torch.from_numpy(model.encode(ds))
             encode_ms = 1e3 * (time.perf_counter() - t0) / len(ds)
             eval_y = ds.joints_m
-        names = [n.strip() for n in str(args.variants).split(",") if n.strip()]
-        built = _variants(copy.deepcopy(net), x1, names)
+        compressed = None
+        if args.compressed:
+            from pose.checkpoint import load_checkpoint
+
+            compressed = load_checkpoint(args.compressed).net.eval()
+        if args.variants is None:
+            names = list(DEFAULT_VARIANTS) + (["compressed", "compressed_int8_torchscript"] if compressed else [])
+        else:
+            names = [n.strip() for n in str(args.variants).split(",") if n.strip()]
+        built = _variants(copy.deepcopy(net), x1, names, compressed)
         results = {}
         ref_out = None
         ref_mae = None
@@ -248,6 +272,7 @@ def run(args) -> dict:
             "variants": results,
             "threads": int(args.threads),
             "model": args.model or "untrained mm-Pose (paper architecture)",
+            "compressed": args.compressed,
             "data": args.data,
             "encode_ms_per_frame": encode_ms,
             "torch": torch.__version__,

@@ -1,4 +1,4 @@
-"""``fmcw pose train | evaluate | predict``.
+"""``fmcw pose train | evaluate | predict | compress``.
 
 Thin: parses arguments and calls :mod:`pose.data`, :mod:`pose.train`,
 :mod:`pose.evaluate`. torch is imported inside the handlers only.
@@ -133,6 +133,26 @@ def register(sub) -> None:
     p.add_argument("--per-joint", action="store_true", help="also print the per-joint table")
     p.set_defaults(func=_evaluate)
 
+    p = psub.add_parser("compress", help="low-rank mm-Pose for faster CPU inference (calibrated, optionally "
+                                          "fine-tuned on training data)")
+    p.add_argument("model", help="trained full-rank mm-Pose model file (.pt)")
+    _add_data_args(p)
+    p.add_argument("--dense-rank", type=int, default=64, help="rank of the first dense layer (0: keep; default 64)")
+    p.add_argument("--conv-ranks", default="0,0,16",
+                   help="per-convolution ranks of each branch, 0 = keep (default 0,0,16)")
+    p.add_argument("--calibration-frames", type=int, default=1024,
+                   help="training frames (evenly spaced) whose layer responses set the factors (default 1024)")
+    p.add_argument("--epochs", type=int, default=0, help="fine-tuning epochs after compression (default 0)")
+    p.add_argument("--lr", type=float, default=1e-4, help="fine-tuning Adam learning rate (default 1e-4)")
+    p.add_argument("--split", default=None, choices=_SPLIT_CHOICES, help="validation hold-out, as for train")
+    p.add_argument("--val-fraction", type=float, default=0.15)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("-o", "--output", required=True, help="model file to write (.pt)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--quiet", action="store_true", help="no per-epoch log")
+    p.set_defaults(func=_compress)
+
     p = psub.add_parser("predict", help="skeletons from point clouds (NPZ from fmcw process / save_npz)")
     p.add_argument("model", help="model file (.pt)")
     p.add_argument("points", help="point-cloud NPZ (fmcw.pointcloud.save_npz layout; r2_* arrays for R-2)")
@@ -225,6 +245,64 @@ def _evaluate(args) -> int:
         print(_format_eval(summary, args.per_joint))
         if args.figures:
             print(f"figures: {', '.join(summary['figures'])}")
+    return 0
+
+
+def _compress(args) -> int:
+    import numpy as np
+    import torch
+
+    from .checkpoint import PoseModel, load_checkpoint, save_checkpoint
+    from .compress import compress_mmpose
+    from .data import split
+    from .errors import ParameterError
+    from .model import MmPoseNet, count_parameters
+    from .train import TrainConfig, train_model
+
+    model = load_checkpoint(args.model)
+    if not isinstance(model.net, MmPoseNet):
+        raise ParameterError(f"{args.model} is not an mm-Pose model: only mm-Pose networks are compressed")
+    if args.calibration_frames < 1:
+        raise ParameterError(f"--calibration-frames = {args.calibration_frames} must be >= 1")
+    ds = _load(args)
+    how = args.split or ds.meta.get("default_split", "time")
+    keep, hold = split(ds, how, fraction=args.val_fraction, seed=args.seed)
+    train, val = ds.take(keep, name=f"{ds.name} [train]"), ds.take(hold, name=f"{ds.name} [val]")
+    pick = np.unique(np.linspace(0, len(train) - 1, min(args.calibration_frames, len(train))).round().astype(int))
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(int(args.threads))
+    try:
+        x_cal = torch.from_numpy(model.encode(train.take(pick, name=f"{train.name} [calibration]")))
+        small = compress_mmpose(model.net, conv_ranks=_int_list(args.conv_ranks) or (),
+                                dense_rank=args.dense_rank, inputs=x_cal)
+        with torch.inference_mode():
+            rms_cm = float((small(x_cal) - model.net(x_cal)).pow(2).mean().sqrt() * 100)
+    finally:
+        torch.set_num_threads(old_threads)
+    info = dict(model.info)
+    info["compressed"] = {"from": str(args.model), "conv_ranks": list(small.config.conv_ranks),
+                          "dense_rank": int(small.config.dense_rank), "calibration_frames": int(pick.size),
+                          "calibration_rms_change_cm": rms_cm}
+    out = PoseModel(small, model.encoder, model.mean_pose_m, model.history, info)
+    if args.epochs > 0:
+        log = None if (args.quiet or args.json) else (lambda line: print(line, file=sys.stderr, flush=True))
+        cfg = TrainConfig(model="mmpose", epochs=args.epochs, lr=args.lr, seed=args.seed, threads=args.threads,
+                          progress=not args.quiet)
+        out = train_model(train, val, cfg, log=log, init=out)
+        out.info["compressed"] = info["compressed"]
+    save_checkpoint(args.output, out)
+    result = {"output": args.output, "parameters": count_parameters(model.net),
+              "parameters_compressed": count_parameters(small), "conv_ranks": list(small.config.conv_ranks),
+              "dense_rank": int(small.config.dense_rank), "calibration_frames": int(pick.size),
+              "calibration_rms_change_cm": rms_cm, "fine_tune_epochs": out.info["epochs_run"] if args.epochs > 0 else 0,
+              "best_epoch": out.info["best_epoch"] if args.epochs > 0 else None}
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"wrote {args.output}: {result['parameters']} -> {result['parameters_compressed']} parameters, "
+              f"RMS output change {rms_cm:.2f} cm on {pick.size} calibration frames"
+              + (f", fine-tuned {result['fine_tune_epochs']} epochs (best {result['best_epoch']})"
+                 if args.epochs > 0 else ""))
     return 0
 
 

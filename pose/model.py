@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass, fields
 import torch
 from torch import nn
 
-from .errors import CheckpointError
+from .errors import CheckpointError, ParameterError
 from .skeleton import N_JOINTS
 
 __all__ = [
@@ -85,12 +85,48 @@ class MmPoseConfig:
     hidden: tuple = (512, 256, 128)
     mlp_dropout: float = 0.3
     n_joints: int = N_JOINTS
+    #: Compressed variants (:mod:`pose.compress`), not the paper's network:
+    #: per convolution, 0 (full) or a rank r (3x3 conv to r channels, then
+    #: a 1x1 conv); empty = all full.
+    conv_ranks: tuple = ()
+    #: 0 (full) or the rank of the first dense layer (two linear layers).
+    dense_rank: int = 0
+
+    def __post_init__(self):
+        ranks = tuple(int(r) for r in self.conv_ranks)
+        if ranks and len(ranks) != len(self.conv_channels):
+            raise ParameterError(f"conv_ranks {ranks} must have one entry per convolution ({len(self.conv_channels)})")
+        c_in = self.in_channels
+        for r, c in zip(ranks, self.conv_channels):
+            if not 0 <= r <= min(c, 9 * c_in):
+                raise ParameterError(f"conv rank {r} is outside the allowed range [0, {min(c, 9 * c_in)}]"
+                                     f" for a {c_in} -> {c} channel 3x3 convolution")
+            c_in = c
+        n_in = 2 * self.conv_channels[-1] * self.image_size ** 2
+        if not 0 <= int(self.dense_rank) <= min(n_in, self.hidden[0]):
+            raise ParameterError(f"dense_rank {self.dense_rank} is outside the allowed range "
+                                 f"[0, {min(n_in, self.hidden[0])}]")
+
+
+def _conv3x3(c_in: int, c_out: int, rank: int) -> nn.Module:
+    """A 3x3 same-padding convolution, or its rank-``rank`` factorisation (3x3 to ``rank``, then 1x1)."""
+    if not rank:
+        return nn.Conv2d(c_in, c_out, 3, padding=1)
+    return nn.Sequential(nn.Conv2d(c_in, rank, 3, padding=1, bias=False), nn.Conv2d(rank, c_out, 1))
+
+
+def _linear(n_in: int, n_out: int, rank: int) -> nn.Module:
+    """A dense layer, or its rank-``rank`` factorisation (two linear layers, the first without bias)."""
+    if not rank:
+        return nn.Linear(n_in, n_out)
+    return nn.Sequential(nn.Linear(n_in, rank, bias=False), nn.Linear(rank, n_out))
 
 
 def _branch(cfg: MmPoseConfig) -> nn.Sequential:
     layers, c_in = [], cfg.in_channels
-    for c in cfg.conv_channels:
-        layers += [nn.Conv2d(c_in, c, 3, padding=1), nn.ReLU(), nn.Dropout(cfg.conv_dropout)]
+    ranks = tuple(cfg.conv_ranks) or (0,) * len(cfg.conv_channels)
+    for c, r in zip(cfg.conv_channels, ranks):
+        layers += [_conv3x3(c_in, c, int(r)), nn.ReLU(), nn.Dropout(cfg.conv_dropout)]
         c_in = c
     return nn.Sequential(*layers)
 
@@ -107,8 +143,8 @@ class MmPoseNet(_TargetAffine):
         self.branch_xy = _branch(cfg)
         self.branch_xz = _branch(cfg)
         layers, n_in = [], 2 * cfg.conv_channels[-1] * cfg.image_size * cfg.image_size
-        for h in cfg.hidden:
-            layers += [nn.Linear(n_in, h), nn.ReLU(), nn.Dropout(cfg.mlp_dropout)]
+        for i, h in enumerate(cfg.hidden):
+            layers += [_linear(n_in, h, int(cfg.dense_rank) if i == 0 else 0), nn.ReLU(), nn.Dropout(cfg.mlp_dropout)]
             n_in = h
         layers.append(nn.Linear(n_in, cfg.n_joints * 3))
         self.head = nn.Sequential(*layers)
@@ -211,7 +247,7 @@ def build_model(kind: str, config: dict | object | None = None) -> nn.Module:
     elif isinstance(config, dict):
         try:
             cfg = _config_from_dict(config_cls, config)
-        except TypeError as exc:
+        except (TypeError, ParameterError) as exc:
             raise CheckpointError(f"bad {config_cls.__name__}: {exc}") from exc
     else:
         cfg = config

@@ -23,7 +23,7 @@ from .checkpoint import PoseModel
 from .data.dataset import PoseDataset
 from .encode import ImageEncoder, MarsEncoder
 from .errors import ParameterError
-from .model import MODELS, build_model
+from .model import MODELS, build_model, model_kind
 
 __all__ = ["TrainConfig", "train_model", "encoder_for"]
 
@@ -124,7 +124,7 @@ def _evaluate_loss(net, x, y_std, batch_size):
 
 
 def train_model(train: PoseDataset, val: PoseDataset | None = None, config: TrainConfig | None = None,
-                *, model_config=None, log=None) -> PoseModel:
+                *, model_config=None, log=None, init: PoseModel | None = None) -> PoseModel:
     """Fit the encoder and the network on ``train``; early-stop on ``val``.
 
     Parameters
@@ -137,6 +137,11 @@ def train_model(train: PoseDataset, val: PoseDataset | None = None, config: Trai
         Architecture (default: the paper's / MARS's).
     log : callable, optional
         Called with one line of text per epoch.
+    init : PoseModel, optional
+        Fine-tune this model instead of a freshly initialised one: its
+        network (copied), its fitted encoder (not refitted) and its target
+        statistics are kept; ``model_config`` is then ignored and
+        ``config.model`` must name the same kind of network.
 
     Returns
     -------
@@ -152,23 +157,31 @@ def train_model(train: PoseDataset, val: PoseDataset | None = None, config: Trai
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     try:
-        return _train(train, val, cfg, model_config, log)
+        return _train(train, val, cfg, model_config, log, init)
     finally:
         if cfg.threads:
             torch.set_num_threads(old_threads)
 
 
-def _train(train, val, cfg, model_config, log):
+def _train(train, val, cfg, model_config, log, init=None):
     t_start = time.perf_counter()
     np.random.seed(cfg.seed)
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
 
-    mean_pose = train.joints_m.mean(axis=0).astype(np.float32)
-    scale = np.maximum(train.joints_m.std(axis=0), 1e-3).astype(np.float32)
-    net = build_model(cfg.model, model_config)
-    net.set_target_stats(mean_pose, scale)
-    encoder = encoder_for(cfg)
+    if init is not None:
+        if model_kind(init.net) != cfg.model or init.encoder is None:
+            raise ParameterError(f"init is a {model_kind(init.net)} model; config.model is {cfg.model!r}"
+                                 " (fine-tuning needs the same kind, with an encoder)")
+        net = copy.deepcopy(init.net)
+        mean_pose = np.asarray(init.mean_pose_m, np.float32)
+        encoder = init.encoder
+    else:
+        mean_pose = train.joints_m.mean(axis=0).astype(np.float32)
+        scale = np.maximum(train.joints_m.std(axis=0), 1e-3).astype(np.float32)
+        net = build_model(cfg.model, model_config)
+        net.set_target_stats(mean_pose, scale)
+        encoder = encoder_for(cfg)
     info = {
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
         "train_data": train.name,
@@ -184,7 +197,10 @@ def _train(train, val, cfg, model_config, log):
         info.update(best_epoch=0, epochs_run=0, stopped_early=False, train_s=time.perf_counter() - t_start)
         return PoseModel(net.eval(), None, mean_pose, history, info)
 
-    encoder.fit(train, quantiles=cfg.quantiles)
+    if init is None:
+        encoder.fit(train, quantiles=cfg.quantiles)
+    else:
+        info["fine_tuned_from"] = dict(init.info)
     x_train = torch.from_numpy(encoder.encode(train))
     info["train_clipped"] = dict(encoder.last_stats.get("n_clipped", {}))
     info["train_dropped_points"] = int(encoder.last_stats.get("n_dropped", 0))
@@ -201,6 +217,9 @@ def _train(train, val, cfg, model_config, log):
     except (RuntimeError, TypeError):  # fused Adam unavailable on this build
         opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     best_loss, best_state, best_epoch, since_best = math.inf, None, -1, 0
+    if init is not None and x_val is not None:  # fine-tuning keeps the start if no epoch beats it
+        best_loss, _ = _evaluate_loss(net, x_val, y_val, 512)
+        best_state = copy.deepcopy(net.state_dict())
     stopped_early = False
     n = x_train.shape[0]
     n_batches = math.ceil(n / cfg.batch_size)
