@@ -161,6 +161,10 @@ def register(sub) -> None:
     p.add_argument("--r2", default=None, metavar="R2_POINTS.npz",
                    help="R-2 (elevation radar) clouds in a second NPZ, e.g. its `fmcw process` output in world axes")
     p.add_argument("--tolerance-s", type=float, default=0.05, help="R-1/R-2 frame association tolerance")
+    p.add_argument("--truth", default=None, metavar="SKELETON.npz",
+                   help="ground truth by frame index (`joints` (n_frames, 25, 3), e.g. fmcw simulate's "
+                        "skeleton.npz): print the errors of the prediction")
+    p.add_argument("--figure", default=None, metavar="FIG.png", help="draw a few predicted (and true) skeletons")
     p.set_defaults(func=_predict)
 
 
@@ -310,6 +314,7 @@ def _predict(args) -> int:
     import numpy as np
 
     from .checkpoint import load_checkpoint
+    from .errors import ParameterError
     from .data.recorded import load_points
     from .skeleton import JOINT_NAMES
 
@@ -324,4 +329,44 @@ def _predict(args) -> int:
     np.savez_compressed(args.output, joints_m=joints.astype(np.float32), frame_index=index, timestamp_s=stamps,
                         joint_names=np.array(JOINT_NAMES))
     print(f"wrote {args.output}: {joints.shape[0]} skeletons")
+    truth = None if args.truth is None else _truth_for_frames(args.truth, index)
+    if truth is not None:
+        from .evaluate import pose_metrics
+
+        ok = np.isfinite(truth).all(axis=(1, 2))
+        if not ok.any():
+            raise ParameterError(f"{args.truth}: no ground truth for any predicted frame")
+        m = pose_metrics(joints[ok], truth[ok], "17")
+        base = pose_metrics(np.broadcast_to(model.mean_pose_m, truth[ok].shape), truth[ok], "17")
+        print(f"against {args.truth} ({int(ok.sum())} frames, 17 joints): MAE x {m['mae_cm']['x']:.2f}  "
+              f"y {m['mae_cm']['y']:.2f}  z {m['mae_cm']['z']:.2f} cm, MPJPE {m['mpjpe_cm']:.2f} cm "
+              f"(training mean pose: MPJPE {base['mpjpe_cm']:.2f} cm)")
+    if args.figure:
+        from .figures import plot_skeletons
+
+        shown = np.flatnonzero(np.isfinite(truth).all(axis=(1, 2))) if truth is not None else np.arange(len(joints))
+        pick = shown[np.linspace(0, shown.size - 1, min(4, shown.size)).astype(int)] if shown.size else []
+        plot_skeletons(joints, truth, args.figure, frames=pick)
+        print(f"figure: {args.figure}")
     return 0
+
+
+def _truth_for_frames(path, frame_index):
+    """``joints`` of a ground-truth NPZ at the given frame indices (NaN where it has none)."""
+    import numpy as np
+
+    from .errors import DatasetError
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "joints" not in z:
+                raise DatasetError(f"{path}: no `joints` array (expected fmcw simulate's skeleton.npz layout)")
+            joints = np.asarray(z["joints"], np.float64)
+    except (OSError, ValueError) as exc:
+        raise DatasetError(f"{path}: not a readable NPZ file ({exc})") from exc
+    if joints.ndim != 3 or joints.shape[1:] != (25, 3):
+        raise DatasetError(f"{path}: `joints` has shape {joints.shape}, expected (n_frames, 25, 3)")
+    out = np.full((len(frame_index), 25, 3), np.nan)
+    have = (frame_index >= 0) & (frame_index < joints.shape[0])
+    out[have] = joints[frame_index[have]]
+    return out

@@ -66,9 +66,10 @@ def plot_mae_per_joint(per_joint_mae_cm, path, title="MAE per joint") -> Path:
 
 
 def plot_skeletons(pred_m, true_m, path, frames=None, n=4) -> Path:
-    """Predicted (red) and ground-truth (black) skeletons, front (x–z) and side (y–z) views."""
+    """Predicted (red) and ground-truth (black; ``true_m=None``: none) skeletons, front (x–z) and side (y–z) views."""
     plt = _plt()
-    pred, true = np.asarray(pred_m), np.asarray(true_m)
+    pred = np.asarray(pred_m)
+    true = None if true_m is None else np.asarray(true_m)
     if frames is None:
         frames = np.linspace(0, pred.shape[0] - 1, min(n, pred.shape[0])).astype(int)
     frames = list(frames)
@@ -76,7 +77,9 @@ def plot_skeletons(pred_m, true_m, path, frames=None, n=4) -> Path:
     for c, f in enumerate(frames):
         for r, (a, b, lab) in enumerate(((0, 2, "x (m)"), (1, 2, "y (m)"))):
             ax = axes[r, c]
-            for sk, col, name in ((true[f], "k", "ground truth"), (pred[f], "tab:red", "predicted")):
+            shown = ((pred[f], "tab:red", "predicted"),) if true is None else \
+                ((true[f], "k", "ground truth"), (pred[f], "tab:red", "predicted"))
+            for sk, col, name in shown:
                 for i, j in BONES:
                     ax.plot([sk[i, a], sk[j, a]], [sk[i, b], sk[j, b]], color=col, lw=1.5)
                 ax.plot(sk[:, a], sk[:, b], "o", color=col, ms=2.5, label=name)

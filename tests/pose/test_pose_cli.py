@@ -57,6 +57,21 @@ def test_train_evaluate_predict(tmp_path, capsys):
         assert z["joints_m"].shape == (7, 25, 3)
         assert z["frame_index"].tolist() == list(range(7))
         assert z["joint_names"][3] == "Head"
+        pred = z["joints_m"]
+
+    # scored against ground truth by frame index (frames without truth are NaN and left out), and drawn
+    truth = np.full((9, 25, 3), np.nan)
+    truth[:5] = pred[:5] + np.array([0.03, 0.0, -0.04])  # 3 cm in x, 4 cm in z: 5 cm Euclidean
+    np.savez(tmp_path / "truth.npz", joints=truth)
+    fig = tmp_path / "sk.png"
+    assert main(["pose", "predict", str(model), str(pts), "-o", str(sk), "--truth", str(tmp_path / "truth.npz"),
+                 "--figure", str(fig)]) == 0
+    out = capsys.readouterr().out
+    assert "(5 frames, 17 joints): MAE x 3.00  y 0.00  z 4.00 cm, MPJPE 5.00 cm" in out
+    assert fig.stat().st_size > 1000
+    np.savez(tmp_path / "bad.npz", skeleton=truth)
+    assert main(["pose", "predict", str(model), str(pts), "-o", str(sk), "--truth", str(tmp_path / "bad.npz")]) == 2
+    assert "no `joints` array" in capsys.readouterr().err
 
 
 def test_bad_data_exits_2(tmp_path, capsys):
