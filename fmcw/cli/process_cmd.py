@@ -34,6 +34,9 @@ def _common(p):
     p.add_argument("--iq-order", choices=("i-first", "q-first"), help="recorded I/Q order (default: the profile's)")
     p.add_argument("--board", help="antenna geometry, e.g. AWR1642BOOST (default: from the profile)")
     p.add_argument("--no-clutter-removal", action="store_true", help="keep static reflectors")
+    p.add_argument("--no-peak-grouping", action="store_true",
+                   help="keep every CFAR detection, not only local maxima (denser clouds of extended targets, "
+                        "as the simulated pose dataset is processed)")
     p.add_argument("--pfa", type=float, help="linear-domain CFAR for this false-alarm probability")
     p.add_argument("--extended-velocity", action="store_true", help="TI's extendedMaxVelocity hypothesis test")
     m = p.add_argument_group("mounting", "where the board sits: points come out in world axes "
@@ -75,6 +78,8 @@ def _setup(args):
     options = {}
     if args.no_clutter_removal:
         options["clutter_removal"] = False
+    if args.no_peak_grouping:
+        options["peak_grouping"] = False
     if args.pfa is not None:
         options["cfar_pfa"] = args.pfa
     if args.extended_velocity:

@@ -97,3 +97,16 @@ def test_process_rejects_a_bad_position(small, tmp_path, capsys):
     assert main(["process", str(cap), "--cfg", str(cfg_path), "-o", str(tmp_path / "p.npz"),
                  "--position-m", "1,2"]) == 2
     assert "--position-m" in capsys.readouterr().err
+
+
+def test_process_without_peak_grouping_keeps_more_detections(small, tmp_path):
+    _, cfg_path, cap = small
+    a, b = tmp_path / "grouped.npz", tmp_path / "all.npz"
+    assert main(["process", str(cap), "--cfg", str(cfg_path), "-o", str(a), "--quiet"]) == 0
+    assert main(["process", str(cap), "--cfg", str(cfg_path), "-o", str(b), "--quiet", "--no-peak-grouping"]) == 0
+    grouped, every = load_npz(a), load_npz(b)
+    # a point target's CFAR detections spread over neighbouring cells; grouping keeps only the peak
+    assert all(len(e) > len(g) for g, e in zip(grouped, every))
+    for g, e in zip(grouped, every):
+        assert set(zip(g.points["range_bin"], g.points["doppler_bin"])) <= set(
+            zip(e.points["range_bin"], e.points["doppler_bin"]))
