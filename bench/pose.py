@@ -284,13 +284,13 @@ def run(args) -> dict:
 
 def format_result(r: dict) -> str:
     lines = [f"mm-Pose inference, {r['threads']} thread(s), torch {r['torch']}, model: {r['model']}",
-             f"{'variant':18s} {'b1 median ms':>12s} {'b1 p99 ms':>10s} {'b256 frames/s':>14s} {'MAE17 delta cm':>15s}"]
+             f"{'variant':28s} {'b1 median ms':>12s} {'b1 p99 ms':>10s} {'b256 frames/s':>14s} {'MAE17 delta cm':>15s}"]
     for name, v in r["variants"].items():
         if v.get("error"):
-            lines.append(f"{name:18s} failed: {v['error']}")
+            lines.append(f"{name:28s} failed: {v['error']}")
             continue
         d = v["mae_cm_17_delta"]
-        lines.append(f"{name:18s} {v['batch1_median_ms']:12.3f} {v['batch1_p99_ms']:10.3f} "
+        lines.append(f"{name:28s} {v['batch1_median_ms']:12.3f} {v['batch1_p99_ms']:10.3f} "
                      f"{v['batch256_frames_per_s']:14.0f} {'n/a' if d is None else f'{d:+.3f}':>15s}")
     if r.get("encode_ms_per_frame") is not None:
         lines.append(f"encoding (numpy, batched): {r['encode_ms_per_frame']:.3f} ms per frame")
