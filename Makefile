@@ -25,17 +25,22 @@ test: $(STAMP)
 
 # The main job end to end: a simulated two-radar capture of a person (the
 # paper's set-up) through the radar chain to point clouds and pictures, then
-# the mm-Pose network trained and scored on real MARS recordings.
+# skeletons predicted from those clouds by mm-Pose trained on the simulated
+# dataset (generated once, cached), scored against the simulator's ground
+# truth; and the same network trained and scored on real MARS recordings.
 demo: $(STAMP)
 	@mkdir -p $(DEMO)
 	$(FMCW) config show
-	$(FMCW) simulate --scene arms --frames 40 --seed 1 -o $(DEMO)/sim
+	$(FMCW) simulate --scene arms --frames 40 --seed 1 --scatterers 300 -o $(DEMO)/sim
 	$(FMCW) capture info $(DEMO)/sim/R-1/adc_data.bin --json
-	$(FMCW) process $(DEMO)/sim/R-1/adc_data.bin --position-m 0,0,1 -o $(DEMO)/r1_points.npz
-	$(FMCW) process $(DEMO)/sim/R-2/adc_data.bin --position-m 0,0,1 --roll-deg -90 -o $(DEMO)/r2_points.npz
+	$(FMCW) process $(DEMO)/sim/R-1/adc_data.bin --position-m 0,0,1 --no-peak-grouping -o $(DEMO)/r1_points.npz
+	$(FMCW) process $(DEMO)/sim/R-2/adc_data.bin --position-m 0,0,1 --roll-deg -90 --no-peak-grouping -o $(DEMO)/r2_points.npz
 	$(FMCW) plot $(DEMO)/sim/R-1/adc_data.bin --frame 20 --kind range-doppler -o $(DEMO)/r1_range_doppler.png
 	$(FMCW) plot $(DEMO)/sim/R-1/adc_data.bin --frame 20 --kind range-azimuth -o $(DEMO)/r1_range_azimuth.png
 	$(FMCW) plot $(DEMO)/sim/R-2/adc_data.bin --frame 20 --kind points --position-m 0,0,1 --roll-deg -90 -o $(DEMO)/r2_points.png
+	$(FMCW) pose train --data sim --parts train --epochs 5 --seed 0 -o $(DEMO)/mmpose_sim.pt
+	$(FMCW) pose predict $(DEMO)/mmpose_sim.pt $(DEMO)/r1_points.npz --r2 $(DEMO)/r2_points.npz \
+		--truth $(DEMO)/sim/skeleton.npz --figure $(DEMO)/sim_skeletons.png -o $(DEMO)/sim_skeletons.npz
 	$(FMCW) data path mars >/dev/null 2>&1 || $(FMCW) data fetch mars
 	$(FMCW) pose train --data mars --parts validate --epochs 5 --seed 0 -o $(DEMO)/mmpose_mars.pt
 	$(FMCW) pose evaluate $(DEMO)/mmpose_mars.pt --data mars --parts test --figures $(DEMO)/figures --json
