@@ -44,6 +44,7 @@ __all__ = [
     "config_lines",
     "open_serial",
     "check_answer",
+    "port_errors",
 ]
 
 #: Default baud rate of the CLI UART.
@@ -86,6 +87,15 @@ def open_serial(port, baudrate: int, timeout_s: float):
                                      write_timeout=max(timeout_s, 2.0))
     except (serial.SerialException, ValueError, OSError) as exc:
         raise HardwareError(f"cannot open serial port {port!r} at {baudrate} baud: {exc}") from exc
+
+
+def port_errors() -> tuple:
+    """Exceptions a serial port raises on I/O: pyserial's (write timeouts included) and OSError."""
+    try:
+        import serial
+    except ImportError:  # a serial-like object without pyserial installed
+        return (OSError,)
+    return (serial.SerialException, OSError)
 
 
 def config_lines(cfg) -> list:
@@ -204,8 +214,11 @@ class Board:
                     f"{self.name}: no prompt {self.prompt!r} within {timeout_s:g} s after {what}; "
                     f"the board answered {text or '(nothing)'!r}. Is this the CLI port, is the demo "
                     "running, is the baud rate right?")
-            waiting = getattr(self.serial, "in_waiting", 0) or 0
-            chunk = self.serial.read(max(1, min(waiting, 4096)))
+            try:
+                waiting = getattr(self.serial, "in_waiting", 0) or 0
+                chunk = self.serial.read(max(1, min(waiting, 4096)))
+            except port_errors() as exc:
+                raise HardwareError(f"{self.name}: reading the answer to {what} failed: {exc}") from exc
             if chunk:
                 buf += chunk
                 if len(buf) > 1 << 20:
@@ -215,12 +228,26 @@ class Board:
     def _clear_input(self) -> None:
         reset = getattr(self.serial, "reset_input_buffer", None)
         if reset is not None:
-            reset()
+            try:
+                reset()
+            except port_errors() as exc:
+                raise HardwareError(f"{self.name}: the serial port failed: {exc}") from exc
+
+    def _send(self, data: bytes, what: str) -> None:
+        """Write (and flush) ``data``; a port error or write timeout becomes a HardwareError."""
+        try:
+            self.serial.write(data)
+            flush = getattr(self.serial, "flush", None)
+            if flush is not None:
+                flush()
+        except port_errors() as exc:
+            raise HardwareError(f"{self.name}: sending {what} failed: {exc} (is the port still connected, "
+                                "is the board powered, does it read its CLI port?)") from exc
 
     def sync(self) -> None:
         """Send an empty line and wait for the prompt."""
         self._clear_input()
-        self.serial.write(b"\n")
+        self._send(b"\n", "an empty line")
         self._read_until_prompt(self.timeout_s, "an empty line")
 
     # ------------------------------------------------------------------ commands
@@ -230,10 +257,7 @@ class Board:
         if not line:
             raise ParameterError("line = '' is empty; a command is required")
         self._clear_input()
-        self.serial.write(line.encode("ascii") + b"\n")
-        flush = getattr(self.serial, "flush", None)
-        if flush is not None:
-            flush()
+        self._send(line.encode("ascii") + b"\n", repr(line))
         answer = self._read_until_prompt(self.timeout_s if timeout_s is None else timeout_s, repr(line))
         lines = [ln.strip() for ln in answer.replace("\r", "\n").split("\n")]
         lines = [ln for ln in lines if ln]

@@ -74,6 +74,8 @@ import numpy as np
 from fmcw.errors import FmcwError, HardwareError, ParameterError
 from fmcw.pointcloud import POINT_DTYPE, PointCloud
 
+from .board import port_errors
+
 __all__ = [
     "MAGIC_WORD",
     "TLV",
@@ -769,8 +771,11 @@ def read_frames(port, cfg=None, *, max_frames=None, timeout_s=None, idle_timeout
                 f"no data-port packet from {name} for {idle_timeout_s:g} s "
                 f"({parser.stats.bytes_received} bytes received, {parser.stats.bytes_dropped} dropped): "
                 "is the sensor started, is this the data port, is the baud rate right?")
-        waiting = getattr(port, "in_waiting", 0) or 0
-        data = port.read(max(1, min(waiting, 1 << 16)))
+        try:
+            waiting = getattr(port, "in_waiting", 0) or 0
+            data = port.read(max(1, min(waiting, 1 << 16)))
+        except port_errors() as exc:
+            raise HardwareError(f"reading the data port {name} failed: {exc} (is it still connected?)") from exc
         if not data:
             continue
         for frame in parser.feed(data):

@@ -204,3 +204,38 @@ def test_emulated_board_rejects_what_radarconfig_rejects(emulated):
             board.command("notACommand 1")
         with pytest.raises(HardwareError, match="sensorStart.*Error"):
             board.sensor_start()  # nothing configured
+
+
+class _FailingPort(ScriptedPort):
+    """Answers normally until ``fail_after`` writes, then raises what pyserial raises."""
+
+    def __init__(self, exc, fail_after=1, on="write"):
+        super().__init__(_demo)
+        self.exc, self.fail_after, self.on, self.writes = exc, fail_after, on, 0
+
+    def write(self, data):
+        self.writes += 1
+        if self.on == "write" and self.writes > self.fail_after:
+            raise self.exc
+        return super().write(data)
+
+    def read(self, n):
+        if self.on == "read" and self.writes > self.fail_after:
+            raise self.exc
+        return super().read(n)
+
+
+@pytest.mark.parametrize("exc, on", [
+    ("timeout", "write"),              # pyserial's write timeout (a full output buffer, a stalled USB UART)
+    ("serial", "read"),                # the device vanished while reading (USB unplugged)
+    (OSError(5, "Input/output error"), "write"),
+])
+def test_port_failures_are_hardware_errors(exc, on):
+    import serial
+
+    exc = {"timeout": serial.SerialTimeoutException("Write timeout"),
+           "serial": serial.SerialException("device reports readiness to read but returned no data")}.get(exc, exc)
+    board = Board(_FailingPort(exc, fail_after=1, on=on))  # the sync's empty line goes through
+    with pytest.raises(HardwareError, match=r"'sensorStop'.*(failed|Write timeout|no data|Input/output)") as err:
+        board.sensor_stop()
+    assert err.value.__cause__ is exc

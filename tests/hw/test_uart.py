@@ -300,6 +300,17 @@ def test_read_frames_idle_timeout_is_an_error():
         list(read_frames(port, idle_timeout_s=0.2))
 
 
+def test_a_vanishing_data_port_is_a_hardware_error():
+    import serial
+
+    class Unplugged(_FakePort):
+        def read(self, n):
+            raise serial.SerialException("device reports readiness to read but returned no data")
+
+    with pytest.raises(HardwareError, match="reading the data port .* failed: device reports"):
+        list(read_frames(Unplugged([]), idle_timeout_s=1.0))
+
+
 def test_read_frames_total_timeout_stops_quietly():
     port = _FakePort([])
     t0 = time.monotonic()
