@@ -28,8 +28,10 @@ Generated once: every sequence is written as a recording
 hash of the settings (``$FMCW_CACHE/sim-<hash>``, default
 ``~/.cache/fmcw``), with ``spec.json`` beside it; later loads read the
 files (``--data sim:FOLDER`` reads such a folder with its own settings).
-The key covers the settings, not the simulator's code: after a change of
-:mod:`fmcw.simulate` or :mod:`fmcw.chain`, pass ``regenerate=True``.
+The key covers the settings and a digest of the code that makes the data
+(:func:`code_digest`: the simulator, the chain and its kernels, the board
+geometry, the packaged profile and this module), so a changed simulator or
+chain gets a fresh folder instead of stale files.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ import numpy as np
 from ..errors import DatasetError
 from .recorded import load_recording, save_recording
 
-__all__ = ["SIM_MOTIONS", "SimSpec", "sim_cache_dir", "generate_sim", "load_sim"]
+__all__ = ["SIM_MOTIONS", "SimSpec", "sim_cache_dir", "generate_sim", "load_sim", "code_digest"]
 
 #: The mm-Pose paper's four motions, as scene kinds of :func:`fmcw.simulate.scene.make_scene`.
 SIM_MOTIONS = ("arms", "arm-left", "arm-right", "walk")
@@ -68,7 +70,8 @@ class SimSpec:
     version: int = 1
 
     def key(self) -> str:
-        text = json.dumps(asdict(self), sort_keys=True)
+        """12 hex digits of the settings and the :func:`code_digest`."""
+        text = json.dumps(asdict(self), sort_keys=True) + code_digest()
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
     def sequences(self):
@@ -79,6 +82,25 @@ class SimSpec:
             for m in self.motions:
                 out.append((part, p + 1, m))
         return out
+
+
+def _code_files() -> list:
+    import fmcw
+
+    root = Path(fmcw.__file__).parent
+    files = sorted((root / "simulate").glob("*.py")) + sorted((root / "dsp").glob("*.py"))
+    files += [root / "chain.py", root / "boards.py", root / "pointcloud.py", root / "profiles" / "mmpose_awr1642.cfg",
+              Path(__file__)]
+    return files
+
+
+def code_digest() -> str:
+    """SHA-256 (hex) of the source files that turn a :class:`SimSpec` into data."""
+    h = hashlib.sha256()
+    for f in _code_files():
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 def _file_name(part, subject, motion):
@@ -129,6 +151,7 @@ def generate_sim(folder=None, spec: SimSpec | None = None, *, progress: bool = T
     folder = Path(folder) if folder is not None else sim_cache_dir(spec)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "spec.json").write_text(json.dumps(asdict(spec), indent=2))
+    (folder / "code_digest.txt").write_text(code_digest() + "\n")
     cfg = RadarConfig.default().replace(n_loops=int(spec.n_loops))
     todo = [s for s in spec.sequences() if not (folder / _file_name(*s)).is_file()]
     for i, (part, subject, motion) in enumerate(todo):

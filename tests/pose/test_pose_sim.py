@@ -37,3 +37,16 @@ def test_generate_once_then_read_from_cache(tmp_path, monkeypatch):
     assert stamp == {p.name: p.stat().st_mtime_ns for p in folder.glob("*.npz")}
     with pytest.raises(DatasetError):
         load_sim(parts=["validate"], **opts)
+
+
+def test_cache_key_follows_the_code(monkeypatch):
+    """A change of the simulator or chain source gives another cache folder, not stale files."""
+    import pose.data.sim as sim
+
+    spec = SimSpec(n_train_people=1)
+    key = spec.key()
+    assert key == SimSpec(n_train_people=1).key() != SimSpec(n_train_people=2).key()
+    names = {f.name for f in sim._code_files()}
+    assert {"signal.py", "chain.py", "cfar.py", "mmpose_awr1642.cfg", "sim.py"} <= names
+    monkeypatch.setattr(sim, "code_digest", lambda: "0" * 64)
+    assert spec.key() != key
