@@ -14,23 +14,6 @@ PCAP = "pcap/dca1000_one_frame.pcap"
 PCAP_CFG = "pcap/xwr18xx_profile.cfg"
 PCAP_CMDS = "pcap/dca1000_config_commands.pcap"
 
-# The Studio capture's chirp (Radar_data_Processing.m of the publishing repository):
-# 77 GHz, 21.002 MHz/us, 128 complex samples at 4 Msps, TX1/TX2 in TDM, 4 RX,
-# 255 loops, about 60 us per chirp. Studio writes I before Q (no sample swap).
-STUDIO_CFG = """\
-sensorStop
-flushCfg
-dfeDataOutputMode 1
-channelCfg 15 3 0
-adcCfg 2 1
-adcbufCfg -1 0 0 1 1
-profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
-chirpCfg 0 0 0 0 0 0 0 1
-chirpCfg 1 1 0 0 0 0 0 2
-frameCfg 0 1 255 0 40 1 0
-sensorStart
-"""
-
 
 def _spectrum(z, axis=-1):
     """Mean power per beat-frequency bin, per-chirp mean removed, Hann window."""
@@ -46,8 +29,9 @@ def _pos_neg(p, guard):
 
 
 @pytest.fixture(scope="module")
-def studio_cfg():
-    return RadarConfig.from_text(STUDIO_CFG, source="<studio test profile>", device="xwr16xx")
+def studio_cfg(raw_capture_cfg):
+    """The Studio capture's profile (tests/conftest.py)."""
+    return raw_capture_cfg
 
 
 def test_studio_capture_sizes(data_file, studio_cfg):

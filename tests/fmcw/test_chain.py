@@ -245,38 +245,11 @@ def test_empty_frame_gives_empty_cloud(cfg, chain):
 
 # ---------------------------------------------------------------- real capture
 
-CAPTURE_CFG = """\
-% xWR16xx capture of radar-generate-rangeangle-heatmap (see ../shared/data/README.md):
-% 77 GHz, 21.002 MHz/us, 128 complex samples at 4 Msps, TX1/TX2 TDM, 4 RX, 255 loops, 60 us chirps.
-% I before Q (SampleSwap 0), as test_capture_real.py establishes from the spectrum.
-sensorStop
-flushCfg
-dfeDataOutputMode 1
-channelCfg 15 3 0
-adcCfg 2 1
-adcbufCfg -1 0 0 1 1
-profileCfg 0 77 10 6 50 0 0 21.002 1 128 4000 0 0 30
-chirpCfg 0 0 0 0 0 0 0 1
-chirpCfg 1 1 0 0 0 0 0 2
-frameCfg 0 1 255 0 100 1 0
-cfarCfg -1 0 2 8 4 3 0 10.0 1
-cfarCfg -1 1 0 8 4 4 1 15.0 1
-multiObjBeamForming -1 1 0.5
-clutterRemoval -1 0
-calibDcRangeSig -1 0 -5 8 256
-extendedMaxVelocity -1 0
-compRangeBiasAndRxChanPhase 0.0 1 0 1 0 1 0 1 0 1 0 1 0 1 0 1 0
-aoaFovCfg -1 -90 90 -90 90
-cfarFovCfg -1 0 1.0 28.0
-cfarFovCfg -1 1 -16 16
-sensorStart
-"""
 
-
-def test_real_capture_processes_end_to_end(data_file):
+def test_real_capture_processes_end_to_end(data_file, raw_capture_cfg):
     from fmcw.capture import open_capture
 
-    cfg = RadarConfig.from_text(CAPTURE_CFG, source="<capture cfg>")
+    cfg = raw_capture_cfg
     cap = open_capture(data_file("raw/xwr16xx_2tx4rx_128s_255loops.bin"), cfg)
     assert cap.n_complete_frames == 4
     chain = Chain(cfg)
