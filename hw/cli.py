@@ -240,6 +240,14 @@ def _emulate_dca(args) -> int:
 # ------------------------------------------------------------------ capture record
 
 
+def _max_file_bytes(mib: float) -> int:
+    from fmcw.errors import ParameterError
+
+    if not mib > 0:
+        raise ParameterError(f"--max-file-mb = {mib} is outside the allowed range (0, inf)")
+    return max(1, int(round(mib * (1 << 20))))
+
+
 def record_handler(args) -> int:
     """``fmcw capture record``: configure the DCA1000 (and the board), record, summarise."""
     from .board import Board
@@ -260,7 +268,8 @@ def record_handler(args) -> int:
                         host_config_port=args.host_config_port, timeout_s=args.timeout) as dca:
             result = record(args.output, cfg, n_frames=args.frames, duration_s=args.seconds, dca=dca,
                             receiver=rx, board=board, format=args.format, packet_delay_us=args.packet_delay_us,
-                            lanes=args.lanes, first_packet_timeout_s=args.first_packet_timeout)
+                            lanes=args.lanes, first_packet_timeout_s=args.first_packet_timeout,
+                            max_file_bytes=_max_file_bytes(args.max_file_mb))
     finally:
         if board is not None:
             board.close()
@@ -284,6 +293,8 @@ def add_record_parser(capture_sub) -> None:
     p.add_argument("--frames", type=int, help="frames to record (default: the profile's frame count)")
     p.add_argument("--seconds", type=float, help="record for this long instead")
     p.add_argument("--format", default="studio", choices=("studio", "cli", "packets", "pcap"))
+    p.add_argument("--max-file-mb", type=float, default=1024.0,
+                   help="studio/cli: split into files of this many MiB, like the TI tools (default 1024)")
     p.add_argument("--dca-ip", default=DEFAULT_DCA_IP, help="DCA1000 address (default: %(default)s)")
     p.add_argument("--host-ip", default=DEFAULT_HOST_IP, help="this computer's address (default: %(default)s)")
     p.add_argument("--config-port", type=int, default=CONFIG_PORT, help="DCA1000 control port")

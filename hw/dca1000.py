@@ -490,6 +490,7 @@ class ReceiveStats:
     rcvbuf_bytes: int = 0
     stopped_by: str = ""
     lost_seq_sample: list = field(default_factory=list)
+    files: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -502,10 +503,23 @@ class ReceiveStats:
 
 
 class _StreamWriter:
-    """Writes payloads at their byte offsets through a chunk buffer and a writer thread."""
+    """Writes payloads at their byte offsets through a chunk buffer and a writer thread.
 
-    def __init__(self, path, chunk_bytes: int = 8 << 20):
-        self.fd = os.open(os.fspath(path), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    The stream is split into files of ``max_file_bytes`` (None: one file)
+    named like mmWave Studio's or the DCA1000 CLI's parts
+    (:func:`fmcw.capture.files.part_namer`), created as the stream reaches them.
+    """
+
+    def __init__(self, path, chunk_bytes: int = 8 << 20, *, format: str = "studio", max_file_bytes=None):
+        from fmcw.capture.files import part_namer
+
+        if max_file_bytes is not None and int(max_file_bytes) < 1:
+            raise ParameterError(f"max_file_bytes = {max_file_bytes!r} is outside the allowed range [1, inf)")
+        self._name = part_namer(path, format)
+        self.max_file_bytes = None if max_file_bytes is None else int(max_file_bytes)
+        self.fds = {}
+        self.paths = []
+        self._fd(0)  # the first file exists (and is emptied) from the start, as with the TI tools
         self.chunk_bytes = int(chunk_bytes)
         self.chunk = bytearray(self.chunk_bytes)
         self.view = np.frombuffer(self.chunk, np.uint8)
@@ -516,6 +530,25 @@ class _StreamWriter:
         self.thread = threading.Thread(target=self._drain, name="dca1000-writer", daemon=True)
         self.thread.start()
 
+    def _fd(self, part: int) -> int:
+        fd = self.fds.get(part)
+        if fd is None:
+            fd = os.open(os.fspath(self._name(part)), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            self.fds[part] = fd
+        return fd
+
+    def _pwrite(self, data, offset: int) -> None:
+        """Write ``data`` at stream ``offset``, across part boundaries."""
+        mv = memoryview(data).cast("B")
+        size = self.max_file_bytes
+        pos = 0
+        while pos < len(mv):
+            at = offset + pos
+            part, within = (0, at) if size is None else divmod(at, size)
+            n = len(mv) - pos if size is None else min(len(mv) - pos, size - within)
+            os.pwrite(self._fd(part), mv[pos:pos + n], within)
+            pos += n
+
     def _drain(self):
         while True:
             item = self.queue.get()
@@ -523,7 +556,7 @@ class _StreamWriter:
                 return
             data, offset = item
             try:
-                os.pwrite(self.fd, data, offset)
+                self._pwrite(data, offset)
             except OSError as exc:  # disk full and the like: reported at close
                 self.error = exc
 
@@ -565,15 +598,27 @@ class _StreamWriter:
         self.filled = 0
 
     def close(self, size: int) -> None:
+        """Flush, cut the stream at ``size`` bytes (parts past it removed); :attr:`paths` lists the parts."""
+        from fmcw.capture.files import remove_stale_parts
+
         if self.filled:
             self.queue.put((memoryview(self.chunk)[:self.filled], self.base))
             self.filled = 0
         self.queue.put(None)
         self.thread.join()
+        per = self.max_file_bytes
+        n_parts = 1 if per is None else max(1, -(-int(size) // per))
         try:
-            os.ftruncate(self.fd, size)
+            for part in range(n_parts):
+                os.ftruncate(self._fd(part), int(size) if per is None else min(per, int(size) - part * per))
         finally:
-            os.close(self.fd)
+            for fd in self.fds.values():
+                os.close(fd)
+        for part in sorted(self.fds):
+            if part >= n_parts:  # reached only by late packets beyond the end
+                self._name(part).unlink(missing_ok=True)
+        remove_stale_parts(self._name, n_parts)
+        self.paths = [self._name(k) for k in range(n_parts)]
         if self.error is not None:
             raise HardwareError(f"writing the capture failed: {self.error}")
 
@@ -850,7 +895,7 @@ class DataReceiver:
     def receive(self, path, *, max_bytes: int | None = None, duration_s: float | None = None,
                 first_packet_timeout_s: float = 5.0, idle_timeout_s: float = 1.0,
                 drain_s: float = 0.05, packet_log=None, max_seq_gap: int = 1 << 24,
-                batch: bool = True) -> ReceiveStats:
+                batch: bool = True, format: str = "studio", max_file_bytes: int | None = None) -> ReceiveStats:
         """Receive into ``path`` (raw byte stream, the layout of ``adc_data.bin``; None: none).
 
         Stops when ``max_bytes`` of ADC data have arrived (then waits
@@ -871,10 +916,15 @@ class DataReceiver:
             On Linux, take up to 64 datagrams per system call (``recvmmsg``)
             and handle runs of in-order packets as one block; otherwise one
             ``recv_into`` per datagram.
+        format, max_file_bytes :
+            Split the stream into files of at most ``max_file_bytes`` (None:
+            one file), named as mmWave Studio (``"studio"``: ``adc_data.bin``,
+            ``adc_data_1.bin``, ...) or the DCA1000 CLI (``"cli"``:
+            ``<prefix>_Raw_0.bin``, ...) name them; ``stats.files`` lists them.
         """
         if max_bytes is not None and max_bytes <= 0:
             raise ParameterError(f"max_bytes = {max_bytes} is outside the allowed range [1, inf)")
-        writer = _StreamWriter(path) if path is not None else None
+        writer = _StreamWriter(path, format=format, max_file_bytes=max_file_bytes) if path is not None else None
         st = _RxState(writer, max_bytes, max_seq_gap, packet_log)
         st.stats.rcvbuf_bytes = self.rcvbuf_bytes
         limits = (self._stop, max_bytes, duration_s, first_packet_timeout_s, idle_timeout_s, drain_s)
@@ -887,7 +937,9 @@ class DataReceiver:
         finally:
             if writer is not None:
                 writer.close(max_bytes if (max_bytes is not None and st.end >= max_bytes) else st.end)
-        return st.finish(stopped_by)
+        stats = st.finish(stopped_by)
+        stats.files = [str(p) for p in writer.paths] if writer is not None else []
+        return stats
 
     def _check(self, st, now, limits):
         """Reason to stop, or None; raises when no packet ever came."""
@@ -1009,7 +1061,7 @@ def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float 
            format: str = "studio", dca_ip: str = DEFAULT_DCA_IP, host_ip: str = DEFAULT_HOST_IP,
            data_port: int = DATA_PORT, packet_delay_us: float = 25.0, lanes=None,
            first_packet_timeout_s: float = 5.0, idle_timeout_s: float = 1.0, setup: bool = True,
-           progress=None) -> RecordResult:
+           progress=None, max_file_bytes: int | None = None) -> RecordResult:
     """Configure the card, record ADC data into ``out_dir``, stop, write the sidecar.
 
     Parameters
@@ -1041,7 +1093,17 @@ def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float 
         zero-filled) or the packet log (``adc_data.dcapkt``, every datagram
         as received) are written while receiving; pcap (``adc_data.pcap``)
         is converted from a packet log afterwards.
+    max_file_bytes : int, optional
+        ``"studio"`` and ``"cli"``: split the stream into files of this size,
+        as both TI tools do (default
+        :data:`fmcw.capture.files.DEFAULT_MAX_FILE_BYTES`, 1 GiB; the
+        sidecar lists the parts, which :func:`fmcw.capture.open_capture`
+        reads as one stream).
     """
+    from fmcw.capture.files import DEFAULT_MAX_FILE_BYTES
+
+    if max_file_bytes is None:
+        max_file_bytes = DEFAULT_MAX_FILE_BYTES
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if format not in ("studio", "cli", "packets", "pcap"):
@@ -1075,9 +1137,10 @@ def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float 
         log = PacketLogWriter(log_path, port=receiver.address[1]) if log_path is not None else None
         t_start_utc = time.time()
         try:
+            split = {"format": format, "max_file_bytes": max_file_bytes} if stream_path is not None else {}
             receiver.start(stream_path, max_bytes=max_bytes, duration_s=duration_s,
                            first_packet_timeout_s=first_packet_timeout_s, idle_timeout_s=idle_timeout_s,
-                           packet_log=log)
+                           packet_log=log, **split)
             started = False
             try:
                 dca.start_record()
@@ -1125,7 +1188,7 @@ def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float 
         "version": 1,
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "start_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t_start_utc)),
-        "capture": {"format": format, "files": [path.name]},
+        "capture": {"format": format, "files": [Path(f).name for f in stats.files] or [path.name]},
         "dca1000": {
             "ip": dca.dca_address[0] if dca is not None else dca_ip,
             "fpga_version": str(version) if version is not None else None,

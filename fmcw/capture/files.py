@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import CaptureError, ParameterError
 
-__all__ = ["studio_paths", "cli_paths", "RawWriter", "DEFAULT_MAX_FILE_BYTES", "CLI_NAME"]
+__all__ = ["studio_paths", "cli_paths", "part_namer", "RawWriter", "DEFAULT_MAX_FILE_BYTES", "CLI_NAME"]
 
 #: Split size of both TI tools (1024 MB files).
 DEFAULT_MAX_FILE_BYTES = 1 << 30
@@ -101,6 +101,42 @@ def cli_paths(path, split: bool = True) -> list:
     return parts
 
 
+def part_namer(path, format: str = "studio"):
+    """``k -> Path`` of part ``k`` of a split capture written as ``path``.
+
+    Studio: ``adc_data.bin``, ``adc_data_1.bin``, ...; CLI (``path`` a
+    prefix or the name of part 0): ``<prefix>_Raw_0.bin``, ``<prefix>_Raw_1.bin``, ...
+
+    Examples
+    --------
+    >>> name = part_namer("run/adc_data.bin")
+    >>> [name(k).name for k in range(3)]
+    ['adc_data.bin', 'adc_data_1.bin', 'adc_data_2.bin']
+    >>> part_namer("run/rec_Raw_0.bin", "cli")(2).name
+    'rec_Raw_2.bin'
+    """
+    if format not in ("studio", "cli"):
+        raise ParameterError(f"format = {format!r} is not one of ('studio', 'cli')")
+    p = Path(path)
+    if format == "cli":
+        m = CLI_NAME.match(p.name)
+        prefix = p.with_name(m.group("prefix")) if m else p
+        return lambda k: Path(f"{prefix}_Raw_{k}.bin")
+    stem = p.name[:-4] if p.name.lower().endswith(".bin") else p.name
+    return lambda k: p if k == 0 else p.with_name(f"{stem}_{k}.bin")
+
+
+def remove_stale_parts(name, first: int) -> list:
+    """Delete parts ``first``, ``first + 1``, ... of ``name`` left by an earlier capture; returns them."""
+    removed = []
+    k = first
+    while name(k).is_file():
+        name(k).unlink()
+        removed.append(name(k))
+        k += 1
+    return removed
+
+
 class RawWriter:
     """Write a raw ADC byte stream as Studio or CLI files, splitting at ``max_file_bytes``.
 
@@ -127,15 +163,7 @@ class RawWriter:
             raise ParameterError(f"max_file_bytes = {max_file_bytes!r} is outside the allowed range [1, inf)")
         self.format = format
         self.max_file_bytes = None if max_file_bytes is None else int(max_file_bytes)
-        p = Path(path)
-        if format == "cli":
-            m = CLI_NAME.match(p.name)
-            prefix = p.with_name(m.group("prefix")) if m else p
-            self._name = lambda k: Path(f"{prefix}_Raw_{k}.bin")
-        else:
-            stem = p.name[:-4] if p.name.lower().endswith(".bin") else p.name
-            first = p
-            self._name = lambda k: first if k == 0 else p.with_name(f"{stem}_{k}.bin")
+        self._name = part_namer(path, format)
         self.paths = []
         self.removed = []
         self._f = None
@@ -170,14 +198,7 @@ class RawWriter:
             return
         self._f.close()
         self._f = None
-        k = len(self.paths)
-        while True:
-            stale = self._name(k)
-            if not stale.is_file():
-                break
-            stale.unlink()
-            self.removed.append(stale)
-            k += 1
+        self.removed += remove_stale_parts(self._name, len(self.paths))
 
     def __enter__(self):
         return self

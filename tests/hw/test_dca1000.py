@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import socket
 import threading
 import time
@@ -394,6 +395,34 @@ def test_record_and_read_back_equal_to_what_was_sent(tmp_path):
         meta = json.loads(result.sidecar.read_text())
         assert meta["n_complete_frames"] == 3 and meta["dca1000"]["fpga_version"] == "2.8"
         assert meta["capture"]["format"] == fmt and "profileCfg" in meta["config"]["text"]
+
+
+@pytest.mark.parametrize("fmt, names", [("studio", ["rx.bin", "rx_1.bin", "rx_2.bin"]),
+                                         ("cli", ["rx_Raw_0.bin", "rx_Raw_1.bin", "rx_Raw_2.bin"])])
+def test_receive_splits_files_like_the_ti_tools(tmp_path, fmt, names):
+    """A stream past max_file_bytes goes on in numbered parts that fmcw.capture reads back as one stream."""
+    from fmcw.capture.files import cli_paths, studio_paths
+
+    stream = _stream(100_000, seed=3)
+    stale = tmp_path / (("rx_3.bin") if fmt == "studio" else "rx_Raw_3.bin")
+    stale.write_bytes(b"left from an earlier capture")
+    out = tmp_path / ("rx.bin" if fmt == "studio" else "rx_Raw_0.bin")
+    with DataReceiver(LOCAL, 0) as rx:
+        with EmulatedDCA1000(stream, data_address=rx.address, rate_mbps=50.0,
+                             faults=Faults(drop={20}, reorder={5, 28})) as emu:  # 28 straddles a split
+            with _client(emu) as dca:
+                rx.start(out, max_bytes=len(stream), idle_timeout_s=0.3, format=fmt, max_file_bytes=40_000)
+                dca.start_record()
+                stats = rx.join(20)
+                dca.stop_record()
+    assert [Path(f).name for f in stats.files] == names
+    assert [p.stat().st_size for p in map(Path, stats.files)] == [40_000, 40_000, 20_000]
+    assert not stale.exists()
+    parts = studio_paths(out) if fmt == "studio" else cli_paths(out)
+    got = b"".join(p.read_bytes() for p in parts)
+    lost = slice(19 * 1456, 20 * 1456)  # the dropped packet is zero-filled, wherever the split falls
+    assert stats.lost_packets == 1 and got[lost] == bytes(1456)
+    assert got[:lost.start] == stream[:lost.start] and got[lost.stop:] == stream[lost.stop:]
 
 
 def test_record_with_losses_reports_them(tmp_path):

@@ -120,6 +120,22 @@ def test_capture_record_against_the_emulator(capsys, tmp_path, small_cfg):
     np.testing.assert_array_equal(cap[1], frames[1])
     cap.close()
 
+    # split into files of 0.01 MiB as the TI tools split at 1 GiB; read back as one capture
+    data_port = _free_udp_port()
+    with EmulatedDCA1000(frames=frames, cfg=cfg, data_address=("127.0.0.1", data_port), rate_mbps=200) as emu:
+        rc = main(["capture", "record", "--cfg", str(path), "-o", str(tmp_path / "split"), "--frames", "2",
+                   "--format", "cli", "--max-file-mb", "0.01", "--dca-ip", "127.0.0.1", "--host-ip", "127.0.0.1",
+                   "--config-port", str(emu.address[1]), "--host-config-port", "0", "--data-port", str(data_port)])
+    assert rc == 0, capsys.readouterr().out
+    files = json.loads((tmp_path / "split" / "record.json").read_text())["capture"]["files"]
+    n_parts = -(-2 * cfg.frame_bytes // 10486)
+    assert files == [f"adc_data_Raw_{k}.bin" for k in range(n_parts)] and n_parts > 1
+    cap = open_capture(tmp_path / "split" / "adc_data_Raw_0.bin", cfg)
+    assert cap.n_complete_frames == 2
+    np.testing.assert_array_equal(cap[0], frames[0])
+    np.testing.assert_array_equal(cap[1], frames[1])
+    cap.close()
+
 
 def test_capture_record_with_no_dca1000(capsys, tmp_path, small_cfg):
     path, _ = small_cfg
