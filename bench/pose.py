@@ -20,6 +20,11 @@ Variants of the same trained network:
     (two linear layers, ``32768 × R`` and ``R × 512``), then int8 linear
     layers, traced and frozen: an approximation of the trained network,
     not the same arithmetic, so its accuracy cost is what to look at;
+``lowrank<R>_conv<C>_int8_torchscript`` (e.g. ``lowrank64_conv16_int8_torchscript``)
+    as above, and each branch's last (64-channel) convolution replaced by
+    the rank-C SVD of its weight (:func:`pose.compress.compress_mmpose`
+    without calibration data): the latency of the compressed network, with
+    the weight-SVD's accuracy (``--compressed`` gives the calibrated one);
 ``fused_int8_torchscript``
     the two branches' convolutions merged into grouped convolutions (one
     call per layer for both images; the same arithmetic), channels-last,
@@ -41,6 +46,7 @@ difference against eager on random inputs) is reported instead.
 
 from __future__ import annotations
 
+import re
 import time
 import warnings
 
@@ -49,7 +55,10 @@ import numpy as np
 __all__ = ["add_arguments", "run", "format_result", "DEFAULT_VARIANTS"]
 
 DEFAULT_VARIANTS = ("eager", "torchscript", "compile", "int8", "int8_torchscript", "fused_int8_torchscript",
-                    "lowrank128_int8_torchscript", "lowrank64_int8_torchscript")
+                    "lowrank128_int8_torchscript", "lowrank64_int8_torchscript", "lowrank64_conv16_int8_torchscript")
+
+#: ``lowrank<D>[_conv<C>]_int8_torchscript``: weight-SVD ranks of the first dense layer and the last convolutions.
+_LOWRANK = re.compile(r"lowrank(?P<dense>\d+)(?:_conv(?P<conv>\d+))?_int8_torchscript")
 
 
 def add_arguments(parser) -> None:
@@ -121,28 +130,6 @@ class _FusedBranches:
         return Fused().eval().to(memory_format=torch.channels_last)
 
 
-def _low_rank(net, rank):
-    """A copy of ``net`` whose first dense layer is its rank-``rank`` truncated SVD."""
-    import copy
-
-    import torch
-    from torch import nn
-
-    out = copy.deepcopy(net)
-    first = out.head[0]
-    w = first.weight.detach()
-    u, s, vh = torch.linalg.svd(w, full_matrices=False)
-    r = int(min(rank, s.numel()))
-    a = nn.Linear(w.shape[1], r, bias=False)
-    b = nn.Linear(r, w.shape[0])
-    with torch.no_grad():
-        a.weight.copy_(vh[:r])
-        b.weight.copy_(u[:, :r] * s[:r])
-        b.bias.copy_(first.bias.detach())
-    out.head[0] = nn.Sequential(a, b)
-    return out.eval()
-
-
 def _variants(net, example, names, compressed=None):
     out = {}
     for name in names:
@@ -188,9 +175,13 @@ def _build(name, net, example, compressed=None):
             return frozen(int8(compressed))
     if name == "fused_int8_torchscript":
         return frozen(int8(_FusedBranches.build(net)))
-    if name.startswith("lowrank") and name.endswith("_int8_torchscript"):
-        rank = int(name[len("lowrank"):-len("_int8_torchscript")])
-        return frozen(int8(_low_rank(net, rank)))
+    m = _LOWRANK.fullmatch(name)
+    if m:
+        from pose.compress import compress_mmpose
+
+        conv = int(m.group("conv") or 0)
+        small = compress_mmpose(net, dense_rank=int(m.group("dense")), conv_ranks=(0, 0, conv) if conv else ())
+        return frozen(int8(small))
     raise ValueError(f"unknown variant {name!r}")
 
 
@@ -284,13 +275,13 @@ def run(args) -> dict:
 
 def format_result(r: dict) -> str:
     lines = [f"mm-Pose inference, {r['threads']} thread(s), torch {r['torch']}, model: {r['model']}",
-             f"{'variant':28s} {'b1 median ms':>12s} {'b1 p99 ms':>10s} {'b256 frames/s':>14s} {'MAE17 delta cm':>15s}"]
+             f"{'variant':34s} {'b1 median ms':>12s} {'b1 p99 ms':>10s} {'b256 frames/s':>14s} {'MAE17 delta cm':>15s}"]
     for name, v in r["variants"].items():
         if v.get("error"):
-            lines.append(f"{name:28s} failed: {v['error']}")
+            lines.append(f"{name:34s} failed: {v['error']}")
             continue
         d = v["mae_cm_17_delta"]
-        lines.append(f"{name:28s} {v['batch1_median_ms']:12.3f} {v['batch1_p99_ms']:10.3f} "
+        lines.append(f"{name:34s} {v['batch1_median_ms']:12.3f} {v['batch1_p99_ms']:10.3f} "
                      f"{v['batch256_frames_per_s']:14.0f} {'n/a' if d is None else f'{d:+.3f}':>15s}")
     if r.get("encode_ms_per_frame") is not None:
         lines.append(f"encoding (numpy, batched): {r['encode_ms_per_frame']:.3f} ms per frame")
