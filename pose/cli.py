@@ -109,6 +109,9 @@ def register(sub) -> None:
                    help="mm-Pose image third channel: power (paper), constant, density (points per cell) or "
                         "cross (the other plane's coordinate); for data without power (default power)")
     p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--augment-shift-m", type=float, default=0.0,
+                   help="translation augmentation: move each training frame by up to this many metres in x and "
+                        "y, anew every epoch (default 0: off)")
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--weight-decay", type=float, default=0.0)
@@ -182,7 +185,8 @@ def _train(args) -> int:
     train, val = ds.take(keep, name=f"{ds.name} [train]"), ds.take(hold, name=f"{ds.name} [val]")
     cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       weight_decay=args.weight_decay, patience=args.patience, seed=args.seed, order=args.order,
-                      third=args.third, threads=args.threads, max_minutes=args.max_minutes, progress=not args.quiet)
+                      third=args.third, threads=args.threads, max_minutes=args.max_minutes, progress=not args.quiet,
+                      augment_shift_m=args.augment_shift_m)
     log = None if (args.quiet or args.json) else (lambda line: print(line, file=sys.stderr, flush=True))
     if log:
         log(f"{ds.name}: {len(train)} training frames, {len(val)} validation frames ({how} split)")

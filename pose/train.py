@@ -62,6 +62,12 @@ class TrainConfig:
         Stop after the epoch that crosses this wall-clock budget.
     progress : bool
         tqdm progress bar on stderr.
+    augment_shift_m : float
+        Translation augmentation: every epoch each training frame (its
+        clouds and skeleton together) is moved by a fresh uniform random
+        offset in ``[-s, s]`` metres along x (lateral) and y (depth), then
+        encoded again; the encoder's depth and lateral bounds are widened by
+        ``s`` to hold the shifted points. 0 (default): off, as in the paper.
     """
 
     model: str = "mmpose"
@@ -78,6 +84,7 @@ class TrainConfig:
     max_minutes: float | None = None
     progress: bool = True
     third: str = "power"
+    augment_shift_m: float = 0.0
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -87,6 +94,8 @@ class TrainConfig:
                 raise ParameterError(f"{name} = {getattr(self, name)!r} must be >= {low}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ParameterError(f"lr = {self.lr!r} must be a positive number")
+        if not (0.0 <= float(self.augment_shift_m) < 10.0):
+            raise ParameterError(f"augment_shift_m = {self.augment_shift_m!r} is outside the allowed range [0, 10) m")
 
 
 def encoder_for(config: TrainConfig):
@@ -163,6 +172,17 @@ def train_model(train: PoseDataset, val: PoseDataset | None = None, config: Trai
             torch.set_num_threads(old_threads)
 
 
+def _widen_bounds(encoder, shift_m: float) -> None:
+    """Room in the encoder's depth and lateral bounds for points moved by up to ``shift_m``."""
+    b = getattr(encoder, "bounds", None)
+    if not b:
+        raise ParameterError(f"augment_shift_m needs an encoder with bounds; {type(encoder).__name__} has none")
+    for key in ("depth_m", "lateral_m", "x_m", "y_m"):  # mm-Pose images; MARS maps
+        if key in b:
+            lo, hi = b[key]
+            b[key] = (float(lo) - shift_m, float(hi) + shift_m)
+
+
 def _train(train, val, cfg, model_config, log, init=None):
     t_start = time.perf_counter()
     np.random.seed(cfg.seed)
@@ -197,8 +217,11 @@ def _train(train, val, cfg, model_config, log, init=None):
         info.update(best_epoch=0, epochs_run=0, stopped_early=False, train_s=time.perf_counter() - t_start)
         return PoseModel(net.eval(), None, mean_pose, history, info)
 
+    shift = float(cfg.augment_shift_m)
     if init is None:
         encoder.fit(train, quantiles=cfg.quantiles)
+        if shift > 0:
+            _widen_bounds(encoder, shift)
     else:
         info["fine_tuned_from"] = dict(init.info)
     x_train = torch.from_numpy(encoder.encode(train))
@@ -221,10 +244,17 @@ def _train(train, val, cfg, model_config, log, init=None):
         best_loss, _ = _evaluate_loss(net, x_val, y_val, 512)
         best_state = copy.deepcopy(net.state_dict())
     stopped_early = False
+    aug_rng = np.random.default_rng(cfg.seed)
     n = x_train.shape[0]
     n_batches = math.ceil(n / cfg.batch_size)
     for epoch in range(int(cfg.epochs)):
         t0 = time.perf_counter()
+        if shift > 0:
+            offsets = np.zeros((n, 3), np.float32)
+            offsets[:, :2] = aug_rng.uniform(-shift, shift, size=(n, 2))
+            moved = train.translated(offsets)
+            x_train = torch.from_numpy(encoder.encode(moved))
+            y_train = net.standardise(torch.from_numpy(moved.joints_m)).detach()
         net.train()
         perm = torch.randperm(n, generator=gen)
         total = 0.0

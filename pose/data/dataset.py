@@ -228,6 +228,33 @@ class PoseDataset:
             centroid_relative=self.centroid_relative,
         )
 
+    def translated(self, offsets_m, name: str | None = None) -> "PoseDataset":
+        """Every frame moved by its own offset: points (both clouds) and joints, ``offsets_m`` ``(n_frames, 3)``.
+
+        A rigid shift of the cloud is what a radar sees of a person standing
+        elsewhere only approximately (angular spread grows with range, power
+        falls with it): meant for small shifts, as training augmentation.
+        A separate elevation radar's cloud (``clouds_xz``) keeps its x, which
+        that radar does not measure.
+        """
+        off = np.asarray(offsets_m, dtype=np.float32)
+        if off.shape != (len(self), 3):
+            raise DatasetError(f"{self.name}: offsets_m has shape {off.shape}, expected ({len(self)}, 3)")
+
+        def shift(clouds, first_axis):
+            pts = clouds.points.copy()
+            pts[:, first_axis:3] += np.repeat(off[:, first_axis:], clouds.counts, axis=0)
+            return Clouds(pts, clouds.offsets)
+
+        return PoseDataset(
+            clouds=shift(self.clouds, 0),
+            joints_m=self.joints_m + off[:, None, :],
+            clouds_xz=None if self.clouds_xz is None else shift(self.clouds_xz, 1),
+            timestamp_s=self.timestamp_s, subject=self.subject, sequence=self.sequence,
+            name=self.name if name is None else name, meta=dict(self.meta),
+            centroid_relative=self.centroid_relative,
+        )
+
     @classmethod
     def concat(cls, parts, name: str | None = None) -> "PoseDataset":
         """Join datasets frame-wise; all must agree on ``two_radar`` and ``centroid_relative``."""

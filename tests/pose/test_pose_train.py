@@ -74,3 +74,36 @@ def test_mean_pose_model_and_bad_config():
         TrainConfig(model="transformer")
     with pytest.raises(ParameterError):
         TrainConfig(lr=0.0)
+
+
+def test_translated_moves_clouds_and_joints_together():
+    ds = _toy(5)
+    two = PoseDataset(ds.clouds, ds.joints_m, clouds_xz=ds.clouds)  # as if a second (elevation) radar
+    off = np.array([[0.1, -0.2, 0.0]] * 5, np.float32)
+    off[3] = [0.5, 0.25, 0.0]
+    moved = two.translated(off)
+    fr = np.repeat(np.arange(5), ds.clouds.counts)
+    np.testing.assert_allclose(moved.clouds.points[:, :3], ds.clouds.points[:, :3] + off[fr], atol=1e-6)
+    np.testing.assert_allclose(moved.joints_m, ds.joints_m + off[:, None, :], atol=1e-6)
+    # the elevation radar does not measure x: its cloud keeps it
+    np.testing.assert_array_equal(moved.clouds_xz.points[:, 0], ds.clouds.points[:, 0])
+    np.testing.assert_allclose(moved.clouds_xz.points[:, 1], ds.clouds.points[:, 1] + off[fr, 1], atol=1e-6)
+    np.testing.assert_array_equal(moved.clouds.points[:, 3:], ds.clouds.points[:, 3:])
+    with pytest.raises(Exception, match="offsets_m has shape"):
+        ds.translated(np.zeros((4, 3)))
+
+
+def test_shift_augmentation_widens_bounds_and_is_seeded():
+    ds = _toy(32)
+    base = dict(model="mmpose", epochs=2, batch_size=8, image_size=4, seed=3, progress=False, order="depth")
+    plain = train_model(ds.take(range(24)), ds.take(range(24, 32)), TrainConfig(**base), model_config=SMALL_MMPOSE)
+    cfg = TrainConfig(**base, augment_shift_m=0.25)
+    a = train_model(ds.take(range(24)), ds.take(range(24, 32)), cfg, model_config=SMALL_MMPOSE)
+    b = train_model(ds.take(range(24)), ds.take(range(24, 32)), cfg, model_config=SMALL_MMPOSE)
+    assert a.history["train_loss"] == b.history["train_loss"] != plain.history["train_loss"]
+    for key in ("depth_m", "lateral_m"):
+        lo, hi = plain.encoder.bounds[key]
+        np.testing.assert_allclose(a.encoder.bounds[key], (lo - 0.25, hi + 0.25), atol=1e-6)
+    assert a.encoder.bounds["elevation_m"] == plain.encoder.bounds["elevation_m"]
+    with pytest.raises(ParameterError, match="augment_shift_m"):
+        TrainConfig(augment_shift_m=-1.0)
