@@ -124,7 +124,7 @@ def compress_mmpose(net: MmPoseNet, *, conv_ranks=(), dense_rank: int = 0,
     if not isinstance(net, MmPoseNet):
         raise ParameterError(f"compress_mmpose needs an MmPoseNet, got {type(net).__name__}")
     cfg = net.config
-    if tuple(cfg.conv_ranks) and any(cfg.conv_ranks) or cfg.dense_rank:
+    if any(cfg.conv_ranks) or cfg.dense_rank:
         raise ParameterError("this network is already compressed; compress the full-rank network")
     fields = {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}
     fields.update(conv_ranks=tuple(int(r) for r in conv_ranks), dense_rank=int(dense_rank))
@@ -143,13 +143,13 @@ def compress_mmpose(net: MmPoseNet, *, conv_ranks=(), dense_rank: int = 0,
         for b, (s_br, o_br) in enumerate(((src.branch_xy, out.branch_xy), (src.branch_xz, out.branch_xz))):
             h = None if inputs is None else inputs[:, b]
             conv_i = 0
-            for s_layer, o_layer_idx in zip(s_br, range(len(s_br))):
+            for i, s_layer in enumerate(s_br):
                 if isinstance(s_layer, nn.Conv2d):
                     r = int(ranks[conv_i])
-                    o_br[o_layer_idx] = _factorised_conv(s_layer, r, h) if r else copy.deepcopy(s_layer)
+                    o_br[i] = _factorised_conv(s_layer, r, h) if r else copy.deepcopy(s_layer)
                     conv_i += 1
                 if h is not None:
-                    h = o_br[o_layer_idx](h)  # calibrate later layers on the compressed ones' output
+                    h = o_br[i](h)  # calibrate later layers on the compressed ones' output
             feats.append(h)
         head_in = None if inputs is None else torch.cat(feats, dim=1).flatten(1)
         first = src.head[0]
