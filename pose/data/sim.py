@@ -68,6 +68,17 @@ class SimSpec:
     seed: int = 0
     motions: tuple = SIM_MOTIONS
     version: int = 1
+    #: ``(x, y)`` metres: every person swings their arms at, or walks round,
+    #: this one place (as subjects of a lab recording stand on a mark), instead
+    #: of a place drawn per sequence. None (default): drawn.
+    fixed_place_m: tuple | None = None
+
+    def __post_init__(self):
+        if self.fixed_place_m is not None:
+            place = tuple(float(v) for v in self.fixed_place_m)
+            if len(place) != 2 or not all(np.isfinite(place)) or place[1] <= 0.5:
+                raise DatasetError(f"fixed_place_m = {self.fixed_place_m!r} must be (x, y) metres with y > 0.5")
+            object.__setattr__(self, "fixed_place_m", place)
 
     def key(self) -> str:
         """12 hex digits of the settings and the :func:`code_digest`."""
@@ -124,7 +135,9 @@ def _simulate_sequence(spec: SimSpec, subject: int, motion: str, cfg):
     shape = BodyShape.random(body_rng)
     seq_ss = np.random.SeedSequence([spec.seed, subject, SIM_MOTIONS.index(motion) if motion in SIM_MOTIONS else 99])
     s_motion, s_surface, s_clutter, s_noise = seq_ss.spawn(4)
-    drawn = random_person(motion, seed=np.random.default_rng(s_motion), n_scatterers=spec.n_scatterers)
+    place = {} if spec.fixed_place_m is None else \
+        {("centre_m" if motion == "walk" else "position_m"): tuple(spec.fixed_place_m)}
+    drawn = random_person(motion, seed=np.random.default_rng(s_motion), n_scatterers=spec.n_scatterers, **place)
     person = Person(drawn.motion, shape, n_scatterers=spec.n_scatterers, seed=np.random.default_rng(s_surface),
                     name=f"s{subject}")
     clutter = room_clutter(np.random.default_rng(s_clutter)) if spec.clutter else None

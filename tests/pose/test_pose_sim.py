@@ -50,3 +50,19 @@ def test_cache_key_follows_the_code(monkeypatch):
     assert {"signal.py", "chain.py", "cfar.py", "mmpose_awr1642.cfg", "sim.py"} <= names
     monkeypatch.setattr(sim, "code_digest", lambda: "0" * 64)
     assert spec.key() != key
+
+
+def test_fixed_place_puts_everyone_on_one_mark(tmp_path, monkeypatch):
+    monkeypatch.setenv("FMCW_CACHE", str(tmp_path))
+    opts = dict(n_train_people=2, n_test_people=0, frames_per_sequence=1, motions=("arms", "walk"),
+                n_scatterers=60, n_loops=16, clutter=False)
+    fixed = load_sim(progress=False, fixed_place_m=(0.4, 2.2), **opts)
+    drawn = load_sim(progress=False, **opts)
+    spine_base = 0  # Kinect joint 0; frames: s1 arms, s1 walk, s2 arms, s2 walk
+    # the arm-swing people stand on the mark (their pelvis within body-shape differences of it)
+    assert np.allclose(fixed.joints_m[::2, spine_base, :2], (0.4, 2.2), atol=0.1), fixed.joints_m[::2, spine_base]
+    assert not np.allclose(drawn.joints_m[::2, spine_base, :2], (0.4, 2.2), atol=0.1)
+    assert SimSpec(fixed_place_m=[0.4, 2.2]).fixed_place_m == (0.4, 2.2)
+    assert SimSpec(fixed_place_m=(0.4, 2.2)).key() != SimSpec().key()
+    with pytest.raises(DatasetError, match="fixed_place_m"):
+        SimSpec(fixed_place_m=(1.0,))
