@@ -29,6 +29,18 @@ def _int_list(text):
         raise ParameterError(f"--subjects = {text!r} must be comma-separated integers, e.g. 1,3") from None
 
 
+def _place(text):
+    if text is None:
+        return None
+    try:
+        x, y = (float(t) for t in str(text).split(","))
+    except ValueError:
+        from .errors import ParameterError
+
+        raise ParameterError(f"--sim-place = {text!r} must be two numbers X,Y in metres, e.g. 0,3") from None
+    return (x, y)
+
+
 def _str_list(text):
     return None if text is None else [t.strip() for t in str(text).split(",") if t.strip()]
 
@@ -50,6 +62,9 @@ def _add_data_args(p):
                    help="recordings: radar/skeleton association tolerance in seconds (default 0.05)")
     p.add_argument("--drop-clipped", action="store_true",
                    help="mmpose-nlp: leave out rows with a joint clipped at the voxel grid's edge")
+    p.add_argument("--sim-place", default=None, metavar="X,Y",
+                   help="sim: every person on this one mark in metres (SimSpec.fixed_place_m), e.g. 0,3; "
+                        "default: a place drawn per sequence")
 
 
 def _loader_for(spec):
@@ -78,7 +93,8 @@ def _load(args):
     from .data import load_dataset
 
     options = {"variant": args.variant, "power_field": args.power_field, "tolerance_s": args.tolerance_s,
-               "drop_clipped": True if getattr(args, "drop_clipped", False) else None}
+               "drop_clipped": True if getattr(args, "drop_clipped", False) else None,
+               "fixed_place_m": _place(getattr(args, "sim_place", None))}
     options = {k: v for k, v in options.items() if v is not None}
     loader = _loader_for(args.data)
     if loader is not None and options:

@@ -66,3 +66,21 @@ def test_fixed_place_puts_everyone_on_one_mark(tmp_path, monkeypatch):
     assert SimSpec(fixed_place_m=(0.4, 2.2)).key() != SimSpec().key()
     with pytest.raises(DatasetError, match="fixed_place_m"):
         SimSpec(fixed_place_m=(1.0,))
+
+
+def test_cli_sim_place_reaches_the_loader(monkeypatch, capsys):
+    import pose.data
+
+    from fmcw.cli import main
+
+    seen = {}
+
+    def fake(spec, subjects=None, parts=None, **options):
+        seen.update(options, spec=spec)
+        raise DatasetError("stop here")
+
+    monkeypatch.setattr(pose.data, "load_dataset", fake)
+    assert main(["pose", "train", "--data", "sim", "--sim-place", "0.5,2.5", "-o", "x.pt"]) == 2
+    assert seen["spec"] == "sim" and seen["fixed_place_m"] == (0.5, 2.5)
+    assert main(["pose", "train", "--data", "sim", "--sim-place", "3", "-o", "x.pt"]) == 2
+    assert "--sim-place" in capsys.readouterr().err
