@@ -67,6 +67,34 @@ def _add_data_args(p):
                         "default: a place drawn per sequence")
 
 
+def _add_split_args(p):
+    p.add_argument("--split", default=None, choices=_SPLIT_CHOICES,
+                   help="how the validation set (for early stopping) is held out of the data: time blocks "
+                        "of every subject, whole subjects, or whole sequences drawn with --seed (default: the "
+                        "dataset's own, sequence for mmpose-nlp, else time)")
+    p.add_argument("--val-fraction", type=float, default=0.15,
+                   help="time or sequence split: fraction held out (default 0.15)")
+    p.add_argument("--val-subjects", default=None, help="subject split: held-out subjects (default the last)")
+
+
+def _add_run_args(p):
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("-o", "--output", required=True, help="model file to write (.pt)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--quiet", action="store_true", help="no per-epoch log")
+
+
+def _train_val(args, ds):
+    """``(how, train, val)``: ``ds`` split as ``--split``, ``--val-fraction``, ``--val-subjects``, ``--seed`` say."""
+    from .data import split
+
+    how = args.split or ds.meta.get("default_split", "time")
+    keep, hold = split(ds, how, fraction=args.val_fraction, holdout_subjects=_int_list(args.val_subjects),
+                       seed=args.seed)
+    return how, ds.take(keep, name=f"{ds.name} [train]"), ds.take(hold, name=f"{ds.name} [val]")
+
+
 def _loader_for(spec):
     """The loader function ``load_dataset`` would use for ``spec`` (None when unknown)."""
     from pathlib import Path
@@ -111,13 +139,7 @@ def register(sub) -> None:
 
     p = psub.add_parser("train", help="train a model on a dataset")
     _add_data_args(p)
-    p.add_argument("--split", default=None, choices=_SPLIT_CHOICES,
-                   help="how the validation set (for early stopping) is held out of the data: time blocks "
-                        "of every subject, whole subjects, or whole sequences drawn with --seed (default: the "
-                        "dataset's own, sequence for mmpose-nlp, else time)")
-    p.add_argument("--val-fraction", type=float, default=0.15,
-                   help="time or sequence split: fraction held out (default 0.15)")
-    p.add_argument("--val-subjects", default=None, help="subject split: held-out subjects (default the last)")
+    _add_split_args(p)
     p.add_argument("--model", default="mmpose", choices=_MODELS, help="network (default mmpose)")
     p.add_argument("--order", default="grid", choices=_ORDERS,
                    help="mm-Pose point order in the image (default grid: best on MARS, see pose/RESULTS.md)")
@@ -132,12 +154,8 @@ def register(sub) -> None:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--weight-decay", type=float, default=0.0)
     p.add_argument("--patience", type=int, default=6, help="early stopping patience in epochs")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget")
-    p.add_argument("-o", "--output", required=True, help="model file to write (.pt)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary")
-    p.add_argument("--quiet", action="store_true", help="no per-epoch log")
+    _add_run_args(p)
     p.set_defaults(func=_train)
 
     p = psub.add_parser("evaluate", help="score a model on a dataset (MAE per axis and joint, baseline)")
@@ -163,13 +181,8 @@ def register(sub) -> None:
                    help="training frames (evenly spaced) whose layer responses set the factors (default 1024)")
     p.add_argument("--epochs", type=int, default=0, help="fine-tuning epochs after compression (default 0)")
     p.add_argument("--lr", type=float, default=1e-4, help="fine-tuning Adam learning rate (default 1e-4)")
-    p.add_argument("--split", default=None, choices=_SPLIT_CHOICES, help="validation hold-out, as for train")
-    p.add_argument("--val-fraction", type=float, default=0.15)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    p.add_argument("-o", "--output", required=True, help="model file to write (.pt)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary")
-    p.add_argument("--quiet", action="store_true", help="no per-epoch log")
+    _add_split_args(p)
+    _add_run_args(p)
     p.set_defaults(func=_compress)
 
     p = psub.add_parser("predict", help="skeletons from point clouds (NPZ from fmcw process / save_npz)")
@@ -191,14 +204,10 @@ def _train(args) -> int:
     import numpy as np
 
     from .checkpoint import save_checkpoint
-    from .data import split
     from .train import TrainConfig, train_model
 
     ds = _load(args)
-    how = args.split or ds.meta.get("default_split", "time")
-    keep, hold = split(ds, how, fraction=args.val_fraction, holdout_subjects=_int_list(args.val_subjects),
-                       seed=args.seed)
-    train, val = ds.take(keep, name=f"{ds.name} [train]"), ds.take(hold, name=f"{ds.name} [val]")
+    how, train, val = _train_val(args, ds)
     cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       weight_decay=args.weight_decay, patience=args.patience, seed=args.seed, order=args.order,
                       third=args.third, threads=args.threads, max_minutes=args.max_minutes, progress=not args.quiet,
@@ -278,7 +287,6 @@ def _compress(args) -> int:
 
     from .checkpoint import PoseModel, load_checkpoint, save_checkpoint
     from .compress import compress_mmpose
-    from .data import split
     from .errors import ParameterError
     from .model import MmPoseNet, count_parameters
     from .train import TrainConfig, train_model
@@ -289,9 +297,7 @@ def _compress(args) -> int:
     if args.calibration_frames < 1:
         raise ParameterError(f"--calibration-frames = {args.calibration_frames} must be >= 1")
     ds = _load(args)
-    how = args.split or ds.meta.get("default_split", "time")
-    keep, hold = split(ds, how, fraction=args.val_fraction, seed=args.seed)
-    train, val = ds.take(keep, name=f"{ds.name} [train]"), ds.take(hold, name=f"{ds.name} [val]")
+    _, train, val = _train_val(args, ds)
     pick = np.unique(np.linspace(0, len(train) - 1, min(args.calibration_frames, len(train))).round().astype(int))
     old_threads = torch.get_num_threads()
     torch.set_num_threads(int(args.threads))

@@ -9,10 +9,9 @@ import torch
 from fmcw.cli import main
 from pose.checkpoint import PoseModel, load_checkpoint, save_checkpoint
 from pose.compress import compress_mmpose, factorise
-from pose.data import Clouds, PoseDataset
 from pose.errors import CheckpointError, ParameterError
 from pose.model import MmPoseConfig, MmPoseNet, build_model, count_parameters
-from pose.train import TrainConfig, train_model
+from pose.train import TrainConfig, _evaluate_loss, train_model
 
 SMALL = MmPoseConfig(image_size=4, conv_channels=(4, 8, 8), hidden=(32, 16, 8))
 
@@ -91,22 +90,8 @@ def test_bad_requests_are_refused():
         build_model("mmpose", {"image_size": 4, "conv_channels": [4, 8, 8], "conv_ranks": [0, 0, 100]})
 
 
-def _toy(n=40, seed=0):
-    rng = np.random.default_rng(seed)
-    template = rng.normal(scale=0.3, size=(25, 3)).astype(np.float32)
-    frames, joints = [], []
-    for _ in range(n):
-        c = np.array([rng.uniform(-1, 1), rng.uniform(1.5, 3), rng.uniform(-0.5, 0.5)], np.float32)
-        pts = np.zeros((12, 5), np.float32)
-        pts[:, :3] = c + rng.normal(scale=0.05, size=(12, 3))
-        pts[:, 3] = rng.uniform(5, 20, size=12)
-        frames.append(pts)
-        joints.append(template + c)
-    return PoseDataset(Clouds.from_list(frames), np.array(joints))
-
-
-def test_fine_tuning_starts_from_the_given_model():
-    ds = _toy()
+def test_fine_tuning_starts_from_the_given_model(toy):
+    ds = toy(40)
     cfg = TrainConfig(model="mmpose", epochs=20, batch_size=8, lr=3e-3, image_size=4, seed=0, progress=False)
     base = train_model(ds.take(range(32)), ds.take(range(32, 40)), cfg,
                        model_config={**{k: getattr(SMALL, k) for k in ("image_size", "conv_channels", "hidden")}})
@@ -118,9 +103,8 @@ def test_fine_tuning_starts_from_the_given_model():
     assert tuned.encoder is base.encoder and tuned.net.config == small.config
     assert tuned.info["fine_tuned_from"] == base.info
     # the kept state is never worse on validation than the start (epoch 0 = the start itself)
-    start_val = train_model.__globals__["_evaluate_loss"](small, torch.from_numpy(base.encode(ds.take(range(32, 40)))),
-                                                          small.standardise(torch.from_numpy(ds.joints_m[32:])),
-                                                          64)[0]
+    start_val = _evaluate_loss(small, torch.from_numpy(base.encode(ds.take(range(32, 40)))),
+                               small.standardise(torch.from_numpy(ds.joints_m[32:])), 64)[0]
     assert tuned.info["best_val_loss"] <= start_val + 1e-9
     with pytest.raises(ParameterError, match="same kind"):
         train_model(ds, None, TrainConfig(model="mars", epochs=1, progress=False), init=start)

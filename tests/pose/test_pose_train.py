@@ -4,33 +4,18 @@ import numpy as np
 import pytest
 import torch
 
-from pose.data import Clouds, PoseDataset
+from pose.data import PoseDataset
 from pose.errors import ParameterError
 from pose.evaluate import pose_metrics
 from pose.train import TrainConfig, train_model
-
-
-def _toy(n=24, seed=0):
-    """Frames whose skeleton is a translated template; the cloud is centred on the skeleton."""
-    rng = np.random.default_rng(seed)
-    template = rng.normal(scale=0.3, size=(25, 3)).astype(np.float32)
-    frames, joints = [], []
-    for _ in range(n):
-        c = np.array([rng.uniform(-1, 1), rng.uniform(1.5, 3), rng.uniform(-0.5, 0.5)], np.float32)
-        pts = np.zeros((12, 5), np.float32)
-        pts[:, :3] = c + rng.normal(scale=0.05, size=(12, 3))
-        pts[:, 3] = rng.uniform(5, 20, size=12)
-        frames.append(pts)
-        joints.append(template + c)
-    return PoseDataset(Clouds.from_list(frames), np.array(joints))
 
 
 SMALL_MMPOSE = {"image_size": 4, "conv_channels": [4, 8, 8], "hidden": [64, 32, 16], "conv_dropout": 0.0,
                 "mlp_dropout": 0.0}
 
 
-def test_overfits_a_tiny_set_and_beats_the_mean_pose():
-    ds = _toy()
+def test_overfits_a_tiny_set_and_beats_the_mean_pose(toy):
+    ds = toy()
     cfg = TrainConfig(model="mmpose", epochs=150, batch_size=8, lr=3e-3, order="depth", image_size=4, seed=0,
                       progress=False)
     model = train_model(ds, None, cfg, model_config=SMALL_MMPOSE)
@@ -43,8 +28,8 @@ def test_overfits_a_tiny_set_and_beats_the_mean_pose():
     assert err < 0.25 * base
 
 
-def test_mars_peer_trains_and_runs_are_seeded():
-    ds = _toy(32)
+def test_mars_peer_trains_and_runs_are_seeded(toy):
+    ds = toy(32)
     cfg = TrainConfig(model="mars", epochs=3, batch_size=8, seed=5, progress=False)
     a = train_model(ds.take(range(24)), ds.take(range(24, 32)), cfg)
     b = train_model(ds.take(range(24)), ds.take(range(24, 32)), cfg)
@@ -54,10 +39,10 @@ def test_mars_peer_trains_and_runs_are_seeded():
     assert a.info["n_train"] == 24 and a.info["n_val"] == 8
 
 
-def test_early_stopping_keeps_the_best_epoch():
-    ds = _toy(32)
+def test_early_stopping_keeps_the_best_epoch(toy):
+    ds = toy(32)
     # validation frames from another template: the model cannot improve on them for long
-    other = _toy(8, seed=9)
+    other = toy(8, seed=9)
     cfg = TrainConfig(model="mars", epochs=40, batch_size=8, patience=2, seed=0, progress=False, lr=1e-2)
     m = train_model(ds, other, cfg)
     h = m.history
@@ -66,8 +51,8 @@ def test_early_stopping_keeps_the_best_epoch():
     assert m.info["epochs_run"] - m.info["best_epoch"] == 2
 
 
-def test_mean_pose_model_and_bad_config():
-    ds = _toy(5)
+def test_mean_pose_model_and_bad_config(toy):
+    ds = toy(5)
     m = train_model(ds, None, TrainConfig(model="mean", progress=False))
     np.testing.assert_allclose(m.predict(ds)[0], ds.joints_m.mean(axis=0), atol=1e-5)
     with pytest.raises(ParameterError):
@@ -76,8 +61,8 @@ def test_mean_pose_model_and_bad_config():
         TrainConfig(lr=0.0)
 
 
-def test_translated_moves_clouds_and_joints_together():
-    ds = _toy(5)
+def test_translated_moves_clouds_and_joints_together(toy):
+    ds = toy(5)
     two = PoseDataset(ds.clouds, ds.joints_m, clouds_xz=ds.clouds)  # as if a second (elevation) radar
     off = np.array([[0.1, -0.2, 0.0]] * 5, np.float32)
     off[3] = [0.5, 0.25, 0.0]
@@ -93,8 +78,8 @@ def test_translated_moves_clouds_and_joints_together():
         ds.translated(np.zeros((4, 3)))
 
 
-def test_shift_augmentation_widens_bounds_and_is_seeded():
-    ds = _toy(32)
+def test_shift_augmentation_widens_bounds_and_is_seeded(toy):
+    ds = toy(32)
     base = dict(model="mmpose", epochs=2, batch_size=8, image_size=4, seed=3, progress=False, order="depth")
     plain = train_model(ds.take(range(24)), ds.take(range(24, 32)), TrainConfig(**base), model_config=SMALL_MMPOSE)
     cfg = TrainConfig(**base, augment_shift_m=0.25)
