@@ -20,15 +20,28 @@ threaded) and adds their rates.
 The measurement runs in a child process with one thread for numba, BLAS and
 OpenMP (torch at one thread), unless ``--in-process``.
 
+The causal temporal model (``fmcw pose train --model temporal``) is timed
+the same way, on the same frames, as ``temporal``: its rolling window (one
+new frame per call, :class:`live.inference.RollingWindow`) in place of the
+1-frame network, with the faster of its backends within tolerance. Its model
+is ``--temporal-model`` (a checkpoint), else an untrained default
+``TemporalNet`` of ``--window`` frames; ``--no-temporal`` leaves it out.
+When ``--model`` itself is temporal, ``temporal`` repeats the main figures.
+
 ``--json`` prints ``{"e2e": {"median_ms", "p99_ms"}, "stages": {"chain_r1",
 "chain_r2", "encode", "model"}, "backend", "frames_per_s_one_core",
 "frames_per_s_all_cores", ...}`` (stages in median ms), plus ``backends``
-(each backend's batch-1 median/p99 ms and its difference from fp32 in cm).
+(each backend's batch-1 median/p99 ms and its difference from fp32 in cm)
+and ``temporal`` (``{"model", "window", "backend", "backends", "model_ms":
+{"median_ms", "p99_ms"}, "e2e": {"median_ms", "p99_ms"}, "target_model_ms"}``,
+or None).
 """
 
 from __future__ import annotations
 
 import os
+
+from fmcw.errors import ParameterError
 
 from ._worker import run_single_threaded, worker_result
 
@@ -44,25 +57,61 @@ def add_arguments(parser) -> None:
     parser.add_argument("--tolerance-cm", type=float, default=0.1, help="accuracy tolerance of the backend choice")
     parser.add_argument("--backend", default=None, help="time this backend end to end instead of the fastest")
     parser.add_argument("--workers", type=int, default=None, help="processes of the all-cores figure (default: cores)")
+    parser.add_argument("--temporal-model", default=None, metavar="T.pt",
+                        help="temporal checkpoint timed as `temporal` (default: untrained, --window frames)")
+    parser.add_argument("--window", type=int, default=10, help="frames of the untrained temporal model (default 10)")
+    parser.add_argument("--no-temporal", action="store_true", help="do not time the temporal model")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--in-process", action="store_true", help="measure in this process (threads as they are)")
 
 
-def _model(path):
-    """The checkpoint, or the paper's untrained network with encoder bounds of the simulated room."""
+def _model(path, window=None):
+    """The checkpoint, or an untrained network with encoder bounds of the simulated room.
+
+    Untrained: the paper's mm-Pose, or with ``window`` a default temporal model of that many frames.
+    """
     if path:
         from pose.checkpoint import load_checkpoint
 
-        return load_checkpoint(path)
+        model = load_checkpoint(path)
+        if model.encoder is None or model.encoder.kind != "mmpose-image":
+            raise ParameterError(f"{path}: the end-to-end benchmark needs a two-radar mm-Pose image model")
+        return model
     import numpy as np
 
     from pose.checkpoint import PoseModel
     from pose.encode import ImageEncoder
-    from pose.model import MmPoseNet
+    from pose.model import MmPoseNet, TemporalConfig, TemporalNet
 
     enc = ImageEncoder(bounds={"depth_m": (0.0, 6.0), "lateral_m": (-3.0, 3.0), "elevation_m": (-1.0, 3.0),
                                "power_xy_db": (0.0, 80.0), "power_xz_db": (0.0, 80.0)})
-    return PoseModel(MmPoseNet().eval(), enc, np.zeros((25, 3), np.float32), info={"two_radar": True})
+    net = MmPoseNet() if window is None else TemporalNet(TemporalConfig(window=int(window)))
+    return PoseModel(net.eval(), enc, np.zeros((25, 3), np.float32), info={"two_radar": True})
+
+
+def _stats_ms(seconds) -> dict:
+    import numpy as np
+
+    ms = np.asarray(seconds) * 1e3
+    return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99))}
+
+
+def _temporal(cfg, model, xs, sim, frames, backend_repeat, tolerance_cm, path, window, main=None) -> dict:
+    """The e2e loop with the temporal model's rolling window: its backends, the chosen one, model and e2e times."""
+    from live.inference import choose_backend, compare_backends
+
+    if main is not None:  # --model is temporal: the main run is this one
+        return {"model": path, "window": int(model.window), "backend": main["backend"], "backends": main["backends"],
+                "model_ms": main["model_ms"], "e2e": main["e2e"], "target_model_ms": 2.0}
+    table = compare_backends(model.net, xs, repeat=int(backend_repeat))
+    chosen = choose_backend(table, tolerance_cm)
+    predict = table[chosen]["fn"]
+    predict.reset()
+    t = _loop(cfg, model, predict, sim, int(frames))
+    return {"model": path or f"untrained temporal model (default config, window {model.window})",
+            "window": int(model.window), "backend": chosen,
+            "backends": {k: {kk: vv for kk, vv in v.items() if kk != "fn"} for k, v in table.items()},
+            "model_ms": _stats_ms(t["model"]), "e2e": _stats_ms(t["e2e"]), "target_model_ms": 2.0}
 
 
 class _Frame:
@@ -144,12 +193,13 @@ def _throughput_worker(cfg_path, model_path, backend, n, scene_frames, seed):
 
 
 def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_repeat=100, tolerance_cm=0.1,
-            backend=None, workers=None, seed=0) -> dict:
+            backend=None, workers=None, seed=0, temporal_model=None, window=10, no_temporal=False) -> dict:
     import numpy as np
     import torch
 
     from fmcw.config import load_config
-    from live.inference import BACKENDS, build_backend, choose_backend, compare_backends
+    from fmcw.errors import ParameterError
+    from live.inference import build_backend, choose_backend, compare_backends
     from live.pipeline import cloud_xyzp
     from pose.data import Clouds
 
@@ -165,10 +215,13 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
     for k in range(len(sim["R-1"])):
         p1, p2 = cloud_xyzp(chains["R-1"](sim["R-1"][k])), cloud_xyzp(chains["R-2"](sim["R-2"][k]))
         xs.append(model.encoder.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)]))))
-    table = compare_backends(model.net, np.concatenate(xs), BACKENDS, repeat=int(backend_repeat))
+    xs = np.concatenate(xs)
+    table = compare_backends(model.net, xs, repeat=int(backend_repeat))
     chosen = backend or choose_backend(table, tolerance_cm)
     predict = table[chosen]["fn"] if chosen in table and not table[chosen].get("error") else \
         build_backend(chosen, model.net, model.encoder.input_shape)
+    if hasattr(predict, "reset"):  # a temporal model's window: the timed stream starts afresh
+        predict.reset()
     t = _loop(cfg, model, predict, sim, int(frames))
     ms = {k: v * 1e3 for k, v in t.items()}
     e2e_med = float(np.median(ms["e2e"]))
@@ -182,6 +235,17 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
             rates = pool.starmap(_throughput_worker, [(cfg_path, model_path, chosen, int(frames), int(scene_frames),
                                                        seed + w) for w in range(n_workers)])
     all_cores = float(sum(rates)) if rates else 1e3 / e2e_med
+    backends = {k: {kk: vv for kk, vv in v.items() if kk != "fn"} for k, v in table.items()}
+    temporal = None
+    if model.window > 1 or model.kind == "temporal":
+        temporal = _temporal(cfg, model, xs, sim, frames, backend_repeat, tolerance_cm, model_path, window,
+                             main={"backend": chosen, "backends": backends, "model_ms": _stats_ms(t["model"]),
+                                   "e2e": _stats_ms(t["e2e"])})
+    elif not no_temporal:
+        tmodel = _model(temporal_model, window)
+        if tmodel.kind != "temporal":
+            raise ParameterError(f"--temporal-model {temporal_model}: a {tmodel.kind} model, not a temporal one")
+        temporal = _temporal(cfg, tmodel, xs, sim, frames, backend_repeat, tolerance_cm, temporal_model, window)
     return {
         "e2e": {"median_ms": e2e_med, "p99_ms": float(np.percentile(ms["e2e"], 99))},
         "stages": {k: float(np.median(ms[k])) for k in ("chain_r1", "chain_r2", "encode", "model")},
@@ -190,7 +254,8 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
         "frames_per_s_all_cores": all_cores,
         "associate_ms": float(np.median(ms["associate"])),
         "workers": n_workers,
-        "backends": {k: {kk: vv for kk, vv in v.items() if kk != "fn"} for k, v in table.items()},
+        "backends": backends,
+        "temporal": temporal,
         "tolerance_cm": float(tolerance_cm),
         "model": model_path or "untrained mm-Pose (paper architecture)",
         "frames": int(frames),
@@ -202,7 +267,8 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
 def run(args) -> dict:
     kwargs = {"cfg_path": args.cfg, "model_path": args.model, "frames": args.frames, "scene_frames": args.scene_frames,
               "backend_repeat": args.backend_repeat, "tolerance_cm": args.tolerance_cm, "backend": args.backend,
-              "workers": args.workers, "seed": args.seed}
+              "workers": args.workers, "seed": args.seed, "temporal_model": args.temporal_model,
+              "window": args.window, "no_temporal": args.no_temporal}
     if args.in_process:
         return measure(**kwargs)
     # the inputs are checked here, so that a bad --cfg or --model is refused in one line before the worker starts
@@ -211,6 +277,9 @@ def run(args) -> dict:
     load_config(args.cfg)
     if args.model:
         _model(args.model)
+    if args.temporal_model and not args.no_temporal:
+        if _model(args.temporal_model).kind != "temporal":
+            raise ParameterError(f"--temporal-model {args.temporal_model}: not a temporal model")
     return worker_result(run_single_threaded("bench.e2e", "measure", kwargs), "e2e")
 
 
@@ -228,4 +297,10 @@ def format_result(r: dict) -> str:
             lines.append(f"{k:12s} failed: {v['error']}")
         else:
             lines.append(f"{k:12s} {v['median_ms']:12.3f} {v['p99_ms']:10.3f} {v['mean_abs_diff_cm']:15.4f}")
+    t = r.get("temporal")
+    if t:
+        lines.append(f"temporal model ({t['model']}), rolling window of {t['window']} frames, backend {t['backend']}: "
+                     f"model {t['model_ms']['median_ms']:.2f} ms per new frame (p99 {t['model_ms']['p99_ms']:.2f}; "
+                     f"target <= {t['target_model_ms']:g} ms), end to end median {t['e2e']['median_ms']:.2f} ms, "
+                     f"p99 {t['e2e']['p99_ms']:.2f} ms")
     return "\n".join(lines)

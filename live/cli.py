@@ -20,6 +20,11 @@ record``'s set-up). ``--replay`` plays recorded files at their frame rate
 times ``--speed`` instead: a ``--record`` folder, a ``fmcw simulate`` folder,
 point NPZ files or ``.dat`` data-port recordings.
 
+A temporal model (``fmcw pose train --model temporal``) runs with a rolling
+window of its last N frames (:class:`live.inference.RollingWindow`): each
+new frame's features are computed once, and a gap in the stream starts a new
+window, as in training.
+
 The page is served on ``--host``/``--port`` (loopback by default: serving on
 another address is an explicit choice). Ctrl-C stops cleanly: the source is
 stopped (boards get ``sensorStop``), recordings are closed complete.
@@ -57,7 +62,8 @@ def register(sub) -> None:
     p.add_argument("--duration-s", type=float, default=None, help="stop by itself after this long")
     p.add_argument("--record", default=None, metavar="DIR", help="record inputs, skeletons and metrics into DIR")
     p.add_argument("--backend", default="auto", choices=("auto", "eager", "torchscript", "int8", "lowrank", "onnx"),
-                   help="inference backend (auto: the fastest within --tolerance-cm of fp32, checked at start)")
+                   help="inference backend (auto: the fastest within --tolerance-cm of fp32, checked at start; "
+                        "a temporal model runs its rolling window with eager or int8)")
     p.add_argument("--backend-from", default=None, metavar="BENCH.json",
                    help="use the backend that `fmcw bench e2e --json` chose")
     p.add_argument("--tolerance-cm", type=float, default=0.1, help="accuracy tolerance of --backend auto")

@@ -61,6 +61,8 @@ class LiveSession:
     model : pose.checkpoint.PoseModel
     predict : callable
         ``predict(x)``: float32 ``(1, 2, 3, N, N)`` -> ``(1, 25, 3)`` (a backend of :mod:`live.inference`).
+        A temporal model's :class:`live.inference.RollingWindow` is told each frame's timestamp first, so
+        that a gap in the stream (frames dropped, the source paused) starts a new window as in training.
     tolerance_s : float
         Association tolerance of R-1 and R-2 frames.
     queue_frames : int
@@ -119,6 +121,9 @@ class LiveSession:
             chain.reset()
         empty = Clouds(np.zeros((0, 5), np.float32), np.array([0, 0]))
         self.predict(self.model.encoder.encode_clouds(empty, empty))
+        reset = getattr(self.predict, "reset", None)
+        if reset is not None:  # the warm-up frame is no part of the stream
+            reset()
 
     def start(self) -> "LiveSession":
         self.warm_up()
@@ -219,9 +224,12 @@ class LiveSession:
 
         q = self.queues["pose"]
         enc = self.model.encoder
+        observe_time = getattr(self.predict, "observe_time", None)  # a temporal model's rolling window
         while True:
             (f1, c1), (f2, c2) = q.get()
             t0 = time.perf_counter()
+            if observe_time is not None:
+                observe_time(f1.timestamp_s)
             p1, p2 = cloud_xyzp(c1, self.power_field), cloud_xyzp(c2, self.power_field)
             x = enc.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)])))
             t1 = time.perf_counter()

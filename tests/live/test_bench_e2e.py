@@ -8,7 +8,7 @@ def test_e2e_json_keys_and_backends(small_cfg, tiny_model_path, tmp_path):
 
     cfg = tmp_path / "small.cfg"
     cfg.write_text(small_cfg.to_text())
-    r = measure(str(cfg), str(tiny_model_path), frames=6, scene_frames=2, backend_repeat=3, workers=1)
+    r = measure(str(cfg), str(tiny_model_path), frames=6, scene_frames=2, backend_repeat=3, workers=1, no_temporal=True)
     assert set(r["e2e"]) == {"median_ms", "p99_ms"} and r["e2e"]["p99_ms"] >= r["e2e"]["median_ms"] > 0
     assert set(r["stages"]) == {"chain_r1", "chain_r2", "encode", "model"}
     assert set(r["backends"]) == {"eager", "torchscript", "int8", "lowrank", "onnx"}
