@@ -1,4 +1,4 @@
-"""Low-rank compression of a trained mm-Pose network, for faster batch-1 inference on a CPU.
+"""Low-rank compression of a trained mm-Pose (or temporal) network, for faster batch-1 inference on a CPU.
 
 The paper's network spends its batch-1 time in two places on a CPU: the
 first dense layer (32768 x 512 weights, 64 MiB in float32, larger than the
@@ -20,7 +20,12 @@ decomposition of Zhang et al., "Accelerating very deep convolutional
 networks", 2015). Layers are compressed in forward order, each calibrated
 on the responses of the already compressed layers before it.
 
-The result is a plain :class:`pose.model.MmPoseNet` whose config records
+The temporal model (:class:`pose.model.TemporalNet`) runs the same two
+branches on every frame, then pools them into its frame layer (8192 x 256
+at the defaults): its convolutions and that frame layer are compressed the
+same way, and its temporal layer and head are kept.
+
+The result is a plain :class:`pose.model.MmPoseNet` (or ``TemporalNet``) whose config records
 the ranks (``conv_ranks``, ``dense_rank``), so it saves and loads like any
 checkpoint. It is an approximation of the trained network: measure its
 accuracy (``fmcw pose evaluate``) before using it.
@@ -39,7 +44,7 @@ import torch
 from torch import nn
 
 from .errors import ParameterError
-from .model import MmPoseConfig, MmPoseNet
+from .model import MmPoseNet, TemporalNet
 
 __all__ = ["factorise", "compress_mmpose", "compress_checkpoint"]
 
@@ -109,40 +114,53 @@ def _factorised_linear(lin: nn.Linear, rank: int, x: torch.Tensor | None) -> nn.
     return nn.Sequential(first, second)
 
 
-def compress_mmpose(net: MmPoseNet, *, conv_ranks=(), dense_rank: int = 0,
-                    inputs: torch.Tensor | None = None) -> MmPoseNet:
-    """A copy of a trained full-rank mm-Pose network with low-rank layers.
+def _dense_input(net, feats):
+    """The first dense layer's input from the two branches' outputs (the temporal model pools them first)."""
+    if isinstance(net, TemporalNet):
+        feats = [net.pool(f) for f in feats]
+    return torch.cat([f.flatten(1) for f in feats], dim=1)
+
+
+def _first_dense(net) -> tuple:
+    """``(container, index)`` of the first dense layer: mm-Pose's head, the temporal model's frame layer."""
+    return (net.frame, 0) if isinstance(net, TemporalNet) else (net.head, 0)
+
+
+def compress_mmpose(net, *, conv_ranks=(), dense_rank: int = 0, inputs: torch.Tensor | None = None):
+    """A copy of a trained full-rank mm-Pose (or temporal) network with low-rank layers.
 
     Parameters
     ----------
-    net : MmPoseNet
-        Trained, all layers full rank.
+    net : MmPoseNet or TemporalNet
+        Trained, all layers full rank. For a temporal model the mm-Pose
+        branches it runs on every frame and its frame layer (the first dense
+        layer) are compressed; the temporal layer and the head are kept.
     conv_ranks : sequence of int
         Per convolution of each branch, 0 (keep) or a rank; empty keeps all.
     dense_rank : int
         0 (keep) or the rank of the first dense layer.
     inputs : torch.Tensor, optional
         Encoded calibration frames ``(B, 2, 3, N, N)`` (training data, not
-        the test set); without them the factors are truncated SVDs of the
-        weights.
+        the test set; single frames for a temporal model too); without them
+        the factors are truncated SVDs of the weights.
     """
-    if not isinstance(net, MmPoseNet):
-        raise ParameterError(f"compress_mmpose needs an MmPoseNet, got {type(net).__name__}")
+    if not isinstance(net, (MmPoseNet, TemporalNet)):
+        raise ParameterError(f"compress_mmpose needs an MmPoseNet or a TemporalNet, got {type(net).__name__}")
     cfg = net.config
     if any(cfg.conv_ranks) or cfg.dense_rank:
         raise ParameterError("this network is already compressed; compress the full-rank network")
     fields = {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}
     fields.update(conv_ranks=tuple(int(r) for r in conv_ranks), dense_rank=int(dense_rank))
-    new_cfg = MmPoseConfig(**fields)  # checks the ranks
+    new_cfg = type(cfg)(**fields)  # checks the ranks
     ranks = new_cfg.conv_ranks or (0,) * len(cfg.conv_channels)
     if inputs is not None:
         inputs = torch.as_tensor(inputs, dtype=torch.float32)
         if inputs.ndim != 5 or inputs.shape[1:] != (2, cfg.in_channels, cfg.image_size, cfg.image_size):
             raise ParameterError(f"calibration inputs have shape {tuple(inputs.shape)}, expected "
                                  f"(B, 2, {cfg.in_channels}, {cfg.image_size}, {cfg.image_size})")
-    out = MmPoseNet(new_cfg)
     src = copy.deepcopy(net).eval()
-    out.eval()
+    out = copy.deepcopy(src)  # every layer not compressed is kept as trained
+    out.config = new_cfg
     with torch.no_grad():
         feats = []
         for b, (s_br, o_br) in enumerate(((src.branch_xy, out.branch_xy), (src.branch_xz, out.branch_xz))):
@@ -151,19 +169,18 @@ def compress_mmpose(net: MmPoseNet, *, conv_ranks=(), dense_rank: int = 0,
             for i, s_layer in enumerate(s_br):
                 if isinstance(s_layer, nn.Conv2d):
                     r = int(ranks[conv_i])
-                    o_br[i] = _factorised_conv(s_layer, r, h) if r else copy.deepcopy(s_layer)
+                    if r:
+                        o_br[i] = _factorised_conv(s_layer, r, h)
                     conv_i += 1
                 if h is not None:
                     h = o_br[i](h)  # calibrate later layers on the compressed ones' output
             feats.append(h)
-        head_in = None if inputs is None else torch.cat(feats, dim=1).flatten(1)
-        first = src.head[0]
-        out.head[0] = _factorised_linear(first, new_cfg.dense_rank, head_in) if new_cfg.dense_rank \
-            else copy.deepcopy(first)
-        for i in range(1, len(src.head)):
-            out.head[i] = copy.deepcopy(src.head[i])
-        out.target_mean.copy_(src.target_mean)
-        out.target_scale.copy_(src.target_scale)
+        if new_cfg.dense_rank:
+            head_in = None if inputs is None else _dense_input(out, feats)
+            container, i = _first_dense(out)
+            container[i] = _factorised_linear(_first_dense(src)[0][i], new_cfg.dense_rank, head_in)
+    check = type(net)(new_cfg)  # the compressed network is what its config builds: it saves and loads
+    check.load_state_dict(out.state_dict())
     return out.eval()
 
 
@@ -212,13 +229,8 @@ def compress_checkpoint(model, train, val=None, *, output, source=None, conv_ran
     from .train import TrainConfig, train_model
 
     name = str(source) if source is not None else "the model"
-    if model.kind == "temporal":
-        raise ParameterError(f"{name} is a temporal model: `fmcw pose compress` factorises only the mm-Pose "
-                             "network's 32768 x 512 dense layer and 64-channel convolutions; the temporal model "
-                             "pools its frame features to a much smaller dense layer and computes one new frame "
-                             "per step (see `fmcw bench pose --model`), so there is nothing comparable to compress")
-    if not isinstance(model.net, MmPoseNet):
-        raise ParameterError(f"{name} is not an mm-Pose model: only mm-Pose networks are compressed")
+    if not isinstance(model.net, (MmPoseNet, TemporalNet)):
+        raise ParameterError(f"{name} is not an mm-Pose or temporal model: only their networks are compressed")
     if int(calibration_frames) < 1:
         raise ParameterError(f"--calibration-frames = {calibration_frames} must be >= 1")
     if len(train) < 1:
@@ -230,7 +242,10 @@ def compress_checkpoint(model, train, val=None, *, output, source=None, conv_ran
         x_cal = torch.from_numpy(model.encode(train.take(pick, name=f"{train.name} [calibration]")))
         small = compress_mmpose(model.net, conv_ranks=tuple(conv_ranks), dense_rank=dense_rank, inputs=x_cal)
         with torch.inference_mode():
-            rms_cm = float((small(x_cal) - model.net(x_cal)).pow(2).mean().sqrt() * 100)
+            x_out = x_cal
+            if isinstance(small, TemporalNet):  # each calibration frame as a run of its own (padded window)
+                x_out = x_cal[:, None].expand(-1, small.window, *x_cal.shape[1:])
+            rms_cm = float((small(x_out) - model.net(x_out)).pow(2).mean().sqrt() * 100)
     finally:
         torch.set_num_threads(old_threads)
     info = dict(model.info)
@@ -239,7 +254,9 @@ def compress_checkpoint(model, train, val=None, *, output, source=None, conv_ran
                           "calibration_rms_change_cm": rms_cm}
     out = PoseModel(small, model.encoder, model.mean_pose_m, model.history, info)
     if epochs > 0:
-        cfg = TrainConfig(model="mmpose", epochs=epochs, lr=lr, seed=seed, threads=threads, progress=progress)
+        cfg = TrainConfig(model=model.kind, epochs=epochs, lr=lr, seed=seed, threads=threads, progress=progress,
+                          **({"window": small.window, "temporal": small.config.temporal}
+                             if isinstance(small, TemporalNet) else {}))
         out = train_model(train, val, cfg, log=log, init=out)
         out.info["compressed"] = info["compressed"]
     save_checkpoint(output, out)

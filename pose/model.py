@@ -244,6 +244,10 @@ class TemporalConfig:
     over the window, its last state. Then dense layers ``hidden`` (ReLU,
     dropout) and the linear ``25 x 3`` output. The newest frame's skeleton
     is predicted; nothing after it is seen.
+
+    ``conv_ranks`` and ``dense_rank`` are for compressed variants
+    (:mod:`pose.compress`), as in :class:`MmPoseConfig`; ``dense_rank`` is the
+    rank of the frame layer (the first dense layer).
     """
 
     window: int = 10
@@ -258,8 +262,14 @@ class TemporalConfig:
     hidden: tuple = (256, 128)
     mlp_dropout: float = 0.3
     n_joints: int = N_JOINTS
+    conv_ranks: tuple = ()
+    dense_rank: int = 0
 
     def __post_init__(self):
+        self.branch_config()  # checks conv_ranks
+        if not 0 <= int(self.dense_rank) <= min(self.branch_features, self.frame_features):
+            raise ParameterError(f"dense_rank {self.dense_rank} is outside the allowed range "
+                                 f"[0, {min(self.branch_features, self.frame_features)}]")
         if self.temporal not in TEMPORAL_KINDS:
             raise ParameterError(f"temporal = {self.temporal!r} is unknown; allowed: {TEMPORAL_KINDS}")
         if int(self.window) < 1:
@@ -270,7 +280,13 @@ class TemporalConfig:
     @property
     def branch_features(self) -> int:
         """Flattened features of both branches of one frame."""
-        return 2 * self.conv_channels[-1] * (self.image_size // self.pool) ** 2
+        return 2 * self.conv_channels[-1] * (self.image_size // max(int(self.pool), 1)) ** 2
+
+    def branch_config(self) -> MmPoseConfig:
+        """The per-frame branches' part of the config (mm-Pose's branches, its conv-rank checks)."""
+        return MmPoseConfig(image_size=self.image_size, in_channels=self.in_channels,
+                            conv_channels=tuple(self.conv_channels), conv_dropout=self.conv_dropout,
+                            conv_ranks=tuple(self.conv_ranks))
 
 
 class TemporalNet(_TargetAffine):
@@ -288,8 +304,7 @@ class TemporalNet(_TargetAffine):
         super().__init__()
         cfg = config or TemporalConfig()
         self.config = cfg
-        branch_cfg = MmPoseConfig(image_size=cfg.image_size, in_channels=cfg.in_channels,
-                                  conv_channels=tuple(cfg.conv_channels), conv_dropout=cfg.conv_dropout)
+        branch_cfg = cfg.branch_config()
         self.branch_xy = _branch(branch_cfg)
         self.branch_xz = _branch(branch_cfg)
         self.pool = nn.MaxPool2d(cfg.pool) if cfg.pool > 1 else nn.Identity()
@@ -299,7 +314,7 @@ class TemporalNet(_TargetAffine):
         # normalises each frame's vector by its own mean and spread, keeps that shared pattern
         # and leaves the frames nearly identical: training sat at the mean pose's loss (1.0).
         # Batch norm removes the part common to all frames and scales what differs between them.
-        self.frame = nn.Sequential(nn.Linear(cfg.branch_features, cfg.frame_features),
+        self.frame = nn.Sequential(_linear(cfg.branch_features, cfg.frame_features, int(cfg.dense_rank)),
                                    nn.BatchNorm1d(cfg.frame_features), nn.ReLU(), nn.Dropout(cfg.mlp_dropout))
         d, h = cfg.frame_features, cfg.temporal_hidden
         if cfg.temporal == "conv":

@@ -211,8 +211,27 @@ def test_cli_train_evaluate_predict_compress(tmp_path, capsys):
         from pose.data import load_dataset
 
         np.testing.assert_allclose(z["joints_m"], m.predict(load_dataset(str(rec))), atol=1e-5)
-    assert main(["pose", "compress", str(model), "--data", str(rec), "-o", str(tmp_path / "c.pt")]) == 2
-    assert "is a temporal model" in capsys.readouterr().err
+    # compress: the branches and the frame layer factorised; at full rank (every rank at its layer's width)
+    # the network is unchanged, at a lower rank it is close and keeps its window
+    small = tmp_path / "c.pt"
+    assert main(["pose", "compress", str(model), "--data", str(rec), "--dense-rank", "4", "--conv-ranks", "0,0,8",
+                 "--json", "--quiet", "-o", str(small)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["dense_rank"] == 4 and res["conv_ranks"] == [0, 0, 8] and res["calibration_rms_change_cm"] >= 0
+    c = load_checkpoint(small)
+    assert c.kind == "temporal" and c.window == 4 and c.net.config.dense_rank == 4
+    assert res["parameters_compressed"] < res["parameters"]
+    assert main(["pose", "evaluate", str(small), "--data", str(rec), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["window"]["runs"] == 2
+    from pose.compress import compress_mmpose
+
+    full = compress_mmpose(m.net, conv_ranks=(16, 32, 64), dense_rank=m.net.config.frame_features)
+    x = m.encode(load_dataset(str(rec)))
+    w = np.repeat(np.arange(len(x))[:, None], 4, axis=1)
+    np.testing.assert_allclose(PoseModel(full, m.encoder, m.mean_pose_m).predict_windows(x, w),
+                               m.predict_windows(x, w), atol=1e-4)
+    assert main(["pose", "compress", str(small), "--data", str(rec), "-o", str(tmp_path / "x.pt")]) == 2
+    assert "already compressed" in capsys.readouterr().err
 
 
 def test_cli_paper_preset(tmp_path, capsys):
