@@ -1,18 +1,23 @@
-"""Shared fixtures of the live tests: a tiny untrained two-radar mm-Pose checkpoint and a small profile."""
+"""Shared fixtures of the live tests: tiny untrained two-radar mm-Pose and temporal checkpoints, a small profile."""
 
 import numpy as np
 import pytest
 
 
-def make_tiny_model(seed: int = 0):
+def make_tiny_model(seed: int = 0, temporal: bool = False):
+    """Untrained two-radar image model (mm-Pose, or with ``temporal`` a window-3 temporal model)."""
     import torch
 
     from pose.checkpoint import PoseModel
     from pose.encode import ImageEncoder
-    from pose.model import MmPoseConfig, MmPoseNet
+    from pose.model import MmPoseConfig, MmPoseNet, TemporalConfig, TemporalNet
 
     torch.manual_seed(seed)
-    net = MmPoseNet(MmPoseConfig(conv_channels=(4, 4, 8), hidden=(64, 32, 16))).eval()
+    if temporal:
+        net = TemporalNet(TemporalConfig(window=3, conv_channels=(4, 8), frame_features=16, temporal_hidden=16,
+                                         hidden=(16,))).eval()
+    else:
+        net = MmPoseNet(MmPoseConfig(conv_channels=(4, 4, 8), hidden=(64, 32, 16))).eval()
     # a standing person 3 m in front of the radars: outputs land near it whatever the input
     mean = np.zeros((25, 3), np.float32)
     mean[:, 1] = 3.0
@@ -29,6 +34,20 @@ def tiny_model_path(tmp_path_factory):
 
     path = tmp_path_factory.mktemp("live_model") / "tiny.pt"
     save_checkpoint(path, make_tiny_model())
+    return path
+
+
+@pytest.fixture(scope="session")
+def temporal():
+    return make_tiny_model(temporal=True)
+
+
+@pytest.fixture(scope="session")
+def temporal_path(tmp_path_factory, temporal):
+    from pose.checkpoint import save_checkpoint
+
+    path = tmp_path_factory.mktemp("live_temporal") / "temporal.pt"
+    save_checkpoint(path, temporal)
     return path
 
 

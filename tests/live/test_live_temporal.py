@@ -12,39 +12,6 @@ from live.inference import TEMPORAL_BACKENDS, RollingWindow, build_backend, comp
 from pose.data.windows import window_indices_from_times
 
 
-def _tiny_temporal(window=3, seed=0):
-    import torch
-
-    from pose.checkpoint import PoseModel
-    from pose.encode import ImageEncoder
-    from pose.model import TemporalConfig, TemporalNet
-
-    torch.manual_seed(seed)
-    net = TemporalNet(TemporalConfig(window=window, conv_channels=(4, 8), frame_features=16, temporal_hidden=16,
-                                     hidden=(16,))).eval()
-    mean = np.zeros((25, 3), np.float32)
-    mean[:, 1] = 3.0
-    mean[:, 2] = np.linspace(0.1, 1.7, 25)
-    net.set_target_stats(torch.from_numpy(mean.reshape(-1)), torch.full((75,), 0.3))
-    enc = ImageEncoder(bounds={"depth_m": (0.0, 6.0), "lateral_m": (-3.0, 3.0), "elevation_m": (-1.0, 3.0),
-                               "power_xy_db": (0.0, 80.0), "power_xz_db": (0.0, 80.0)})
-    return PoseModel(net, enc, mean, info={"two_radar": True})
-
-
-@pytest.fixture(scope="module")
-def temporal():
-    return _tiny_temporal()
-
-
-@pytest.fixture(scope="module")
-def temporal_path(tmp_path_factory, temporal):
-    from pose.checkpoint import save_checkpoint
-
-    path = tmp_path_factory.mktemp("live_temporal") / "temporal.pt"
-    save_checkpoint(path, temporal)
-    return path
-
-
 def _frames(n, seed=1):
     rng = np.random.default_rng(seed)
     return (rng.random((n, 2, 3, 16, 16)) * (rng.random((n, 2, 3, 16, 16)) < 0.2)).astype(np.float32)
