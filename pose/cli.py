@@ -126,6 +126,9 @@ def register(sub) -> None:
                    help="network (default mmpose); temporal: causal multi-frame model over --window frames")
     p.add_argument("--window", type=int, default=10,
                    help="temporal model: frames per window, the newest and the ones before it (default 10)")
+    p.add_argument("--pool", type=int, default=2,
+                   help="temporal model: max pooling of the branches' feature maps before the frame layer "
+                        "(1: none; default 2)")
     p.add_argument("--temporal", default="conv", choices=("conv", "gru"),
                    help="temporal model: window-wide causal temporal convolution or a GRU (default conv)")
     p.add_argument("--preset", default=None, choices=_PRESETS,
@@ -237,7 +240,7 @@ def _train(args) -> int:
     how, train, val = _train_val(args, ds)
     cfg = TrainConfig(**settings, seed=args.seed, threads=args.threads, max_minutes=args.max_minutes,
                       progress=not args.quiet, augment_shift_m=args.augment_shift_m, window=args.window,
-                      temporal=args.temporal)
+                      temporal=args.temporal, pool=args.pool)
     log = None if (args.quiet or args.json) else (lambda line: print(line, file=sys.stderr, flush=True))
     if log:
         log(f"{ds.name}: {len(train)} training frames, {len(val)} validation frames ({how} split)")

@@ -74,6 +74,9 @@ class TrainConfig:
         Temporal model: frames per window (the newest and the ones before it).
     temporal : {"conv", "gru"}
         Temporal model: how the window's per-frame features are combined.
+    pool : int
+        Temporal model: max pooling of each branch's feature maps before the
+        frame layer (1: none, the frame layer reads every pixel's features).
     chunk_frames : int
         Temporal model: training batches are made of runs of this many
         consecutive frames (``batch_size // chunk_frames`` of them), so each
@@ -107,6 +110,7 @@ class TrainConfig:
     augment_shift_m: float = 0.0
     window: int = 10
     temporal: str = "conv"
+    pool: int = 2
     chunk_frames: int = 16
     target_scaling: str = "standard"
 
@@ -118,7 +122,7 @@ class TrainConfig:
         if self.temporal not in TEMPORAL_KINDS:
             raise ParameterError(f"temporal = {self.temporal!r} is unknown; allowed: {TEMPORAL_KINDS}")
         for name, low in (("epochs", 0), ("batch_size", 1), ("patience", 1), ("image_size", 1), ("window", 1),
-                          ("chunk_frames", 1)):
+                          ("chunk_frames", 1), ("pool", 1)):
             if int(getattr(self, name)) < low:
                 raise ParameterError(f"{name} = {getattr(self, name)!r} must be >= {low}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
@@ -343,7 +347,8 @@ def _train(train, val, cfg, model_config, log, init=None):
         mean_pose = train.joints_m.mean(axis=0).astype(np.float32)
         offset, scale = target_stats(train.joints_m, cfg.target_scaling)
         if cfg.model == "temporal" and model_config is None:
-            model_config = TemporalConfig(window=int(cfg.window), temporal=cfg.temporal, image_size=cfg.image_size)
+            model_config = TemporalConfig(window=int(cfg.window), temporal=cfg.temporal, image_size=cfg.image_size,
+                                          pool=int(cfg.pool))
         net = build_model(cfg.model, model_config)
         net.set_target_stats(offset, scale)
         encoder = encoder_for(cfg)

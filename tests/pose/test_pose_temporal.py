@@ -282,3 +282,17 @@ def test_overfits_64_real_mars_frames_well_below_the_mean_pose(data_file):
     finally:
         torch.set_num_threads(old)
     assert float(loss.detach()) < 0.75  # the mean pose scores 1.0
+
+
+def test_cli_pool_option_reaches_the_model(tmp_path, capsys):
+    rec = tmp_path / "rec.npz"
+    _recording(rec)
+    model = tmp_path / "p1.pt"
+    assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--window", "3", "--pool", "1",
+                 "--epochs", "1", "--quiet", "-o", str(model)]) == 0
+    net = load_checkpoint(model).net
+    assert net.config.pool == 1 and net.frame[0].in_features == 2 * 64 * 16 * 16  # every pixel's features
+    capsys.readouterr()
+    assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--pool", "0", "-o",
+                 str(tmp_path / "x.pt")]) == 2
+    assert "pool = 0" in capsys.readouterr().err
