@@ -214,12 +214,23 @@ def atomic_output(path, mode: str = "wb", *, what: str = "output", encoding: str
     target, special = check_output_path(path, what=what)
     if special:  # /dev/null, a FIFO: written directly, never renamed or removed
         try:
-            with open(target, mode, encoding=encoding, newline=newline) as handle:
-                yield handle
+            handle = open(target, mode, encoding=encoding, newline=newline)
         except OSError as exc:
+            raise _convert(exc, what, target) from None
+        try:
+            yield handle
+        except OSError as exc:
+            _abandon(handle)
             if _is_ours(exc, None, target):
                 raise _convert(exc, what, target) from None
             raise
+        except BaseException:  # Ctrl-C, a failure of the caller
+            _abandon(handle)
+            raise
+        try:
+            handle.close()
+        except OSError as exc:
+            raise _convert(exc, what, target) from None
         return
     with atomic_path(target, what=what) as temp:
         try:
@@ -241,6 +252,22 @@ def atomic_output(path, mode: str = "wb", *, what: str = "output", encoding: str
             handle.close()
         except OSError as exc:
             raise _convert(exc, what, Path(path)) from None
+
+
+def _abandon(handle) -> None:
+    """Close a FIFO's or device's handle after a failure without waiting to flush what is still buffered.
+
+    A reader that stopped reading (the other end of a FIFO, a paused
+    terminal) would otherwise block the final flush, and with it an
+    interrupted command, forever: the descriptor is made non-blocking first,
+    so the flush fails at once (that data is dropped: the write failed anyway)
+    and the descriptor is closed.
+    """
+    try:
+        os.set_blocking(handle.fileno(), False)
+    except (OSError, ValueError):
+        pass
+    _close_quietly(handle)
 
 
 def _close_quietly(handle) -> None:

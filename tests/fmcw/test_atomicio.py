@@ -235,3 +235,40 @@ def test_board_stream_keeps_the_frames_it_read_when_the_stream_fails(tmp_path, c
     # the output place is checked before streaming starts
     assert main(["board", "stream", "--port", "loop://", "-o", str(tmp_path / "no" / "p.npz")]) == 2
     assert "folder" in capsys.readouterr().err
+
+
+def test_a_failure_while_a_fifo_reader_has_stalled_does_not_hang(tmp_path):
+    """The reader of a FIFO stops reading with the pipe full: an interrupted write still returns at once.
+
+    The final flush of the data still buffered used to block forever (a Ctrl-C'd ``capture export -o FIFO``
+    hung until the reader went away).
+    """
+    import fcntl
+    import threading
+
+    fifo = tmp_path / "out.npy"
+    os.mkfifo(fifo)
+    fds = []
+    opener = threading.Thread(target=lambda: fds.append(os.open(fifo, os.O_RDONLY)))  # opens, never reads
+    opener.start()
+    outcome = []
+
+    def write():
+        try:
+            with atomic_output(fifo) as f:
+                opener.join(5)
+                f.write(b"x" * fcntl.fcntl(fds[0], fcntl.F_GETPIPE_SZ))  # fills the pipe (a direct write)
+                f.write(b"y" * 100)  # stays in the file object's buffer
+                raise RuntimeError("stop")
+        except RuntimeError as exc:
+            outcome.append(str(exc))
+
+    writer = threading.Thread(target=write, daemon=True)
+    writer.start()
+    writer.join(10)
+    try:
+        assert outcome == ["stop"], "the write hung on the final flush to a stalled FIFO"
+    finally:
+        os.close(fds[0])
+        writer.join(5)
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
