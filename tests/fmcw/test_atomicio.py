@@ -124,14 +124,20 @@ def test_ctrl_c_during_capture_export_leaves_a_fifo_target_in_place(tmp_path):
     fifo = tmp_path / "out.npy"
     os.mkfifo(fifo)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    # the child gets the default SIGINT disposition whatever this process has (an ignored SIGINT is inherited
+    # through exec, and Python then installs no KeyboardInterrupt handler)
     proc = subprocess.Popen([sys.executable, "-m", "fmcw", "capture", "export", str(cap), "--cfg", str(PROFILE),
-                             "-o", str(fifo), "--quiet"], env=env, stderr=subprocess.PIPE, text=True)
+                             "-o", str(fifo), "--quiet"], env=env, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     fd = os.open(fifo, os.O_RDONLY)  # the writer blocks until here: it is mid-export
+    drain = threading.Thread(target=lambda: [None for _ in iter(lambda: os.read(fd, 1 << 16), b"")], daemon=True)
     try:
         os.read(fd, 4096)
         proc.send_signal(signal.SIGINT)
+        drain.start()  # a reader that keeps reading, as a real one would
         _, err = proc.communicate(timeout=60)
     finally:
+        drain.join(5)
         os.close(fd)
     assert proc.returncode in (130, 2), err
     assert "Traceback" not in err
