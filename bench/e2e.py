@@ -247,7 +247,7 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
             raise ParameterError(f"--temporal-model {temporal_model}: a {tmodel.kind} model, not a temporal one")
         temporal = _temporal(cfg, tmodel, xs, sim, frames, backend_repeat, tolerance_cm, temporal_model, window)
     return {
-        "e2e": {"median_ms": e2e_med, "p99_ms": float(np.percentile(ms["e2e"], 99))},
+        "e2e": _stats_ms(t["e2e"]),
         "stages": {k: float(np.median(ms[k])) for k in ("chain_r1", "chain_r2", "encode", "model")},
         "backend": chosen,
         "frames_per_s_one_core": 1e3 / e2e_med,
