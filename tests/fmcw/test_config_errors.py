@@ -337,6 +337,20 @@ def test_constructor_validates_commands():
 # ------------------------------------------------- issue 16: bounded work, no hangs
 
 
+def _best_cpu_seconds(parse, repeats=3):
+    """The least CPU time of `repeats` calls, and the last result: CPU time is blind to other processes
+    competing for the core, and the least of a few is blind to one collection or page-fault burst; a
+    quadratic parse still shows as a hundredfold ratio."""
+    import time
+
+    best, result = float("inf"), None
+    for _ in range(repeats):
+        t0 = time.process_time()
+        result = parse()
+        best = min(best, time.process_time() - t0)
+    return best, result
+
+
 def _repeated(line, n_bytes):
     head, tail = BASE.split("frameCfg")
     return head + (line + "\n") * (n_bytes // (len(line) + 1)) + "frameCfg" + tail
@@ -345,14 +359,11 @@ def _repeated(line, n_bytes):
 @pytest.mark.parametrize("line, chirps", [("chirpCfg 0 0 0 0 0 0 0 1", "0"),
                                           ("chirpCfg 0 511 0 0 0 0 0 1", "0..511")])
 def test_a_repeated_chirp_line_gives_one_warning_and_linear_work(line, chirps):
-    import time
-
     small, large = _repeated(line, 50_000), _repeated(line, 500_000)
     times = []
     for text in (small, large):
-        t0 = time.perf_counter()
-        cfg = RadarConfig.from_text(text, warn=False)
-        times.append(time.perf_counter() - t0)
+        seconds, cfg = _best_cpu_seconds(lambda: RadarConfig.from_text(text, warn=False))
+        times.append(seconds)
         n = text.count(line + "\n")
         first = line_of(text, line)
         if chirps == "0":  # BASE defines chirp 0 with this very line: the copies after it redefine it
