@@ -283,6 +283,9 @@ def validate_model_config(kind, config) -> dict:
             raise CheckpointError(f"model config pool = {out['pool']} does not divide image_size = {out['image_size']}")
         out["frame_features"] = _int_field("frame_features", c["frame_features"])
         out["temporal_hidden"] = _int_field("temporal_hidden", c["temporal_hidden"])
+        out["newest_features"] = _int_field("newest_features", c["newest_features"], 0)
+        out["conv_ranks"] = _int_list("conv_ranks", c["conv_ranks"], allow_empty=True, low=0)
+        out["dense_rank"] = _int_field("dense_rank", c["dense_rank"], 0)
         out["hidden"] = _int_list("hidden", c["hidden"], allow_empty=True)
         out["conv_dropout"] = _fraction("conv_dropout", c["conv_dropout"])
         out["mlp_dropout"] = _fraction("mlp_dropout", c["mlp_dropout"])
@@ -299,38 +302,49 @@ def validate_model_config(kind, config) -> dict:
     return out
 
 
+def _branch_parameters(config: dict) -> tuple:
+    """``(parameters of one mm-Pose branch, its output channels)``, low-rank convolutions counted as built."""
+    convs = config["conv_channels"]
+    ranks = tuple(config["conv_ranks"]) or (0,) * len(convs)
+    total, c_in = 0, config["in_channels"]
+    for c, r in zip(convs, ranks):
+        total += (9 * c_in * c + c) if not r else (9 * c_in * r + r * c + c)
+        c_in = c
+    return total, c_in
+
+
+def _dense_parameters(n_in: int, n_out: int, rank: int = 0) -> int:
+    """A dense layer with bias, or its rank-``rank`` factorisation (:func:`pose.model._linear`)."""
+    return (n_in * n_out + n_out) if not rank else (n_in * rank + rank * n_out + n_out)
+
+
 def parameter_count(kind: str, config: dict) -> int:
     """Trainable parameters of the network ``kind`` with ``config`` (validated), counted without building it."""
     nj3 = 3 * int(config["n_joints"])
     if kind == "mean":
         return 0
     if kind == "mmpose":
-        convs = config["conv_channels"]
-        ranks = tuple(config["conv_ranks"]) or (0,) * len(convs)
-        branch, c_in = 0, config["in_channels"]
-        for c, r in zip(convs, ranks):
-            branch += (9 * c_in * c + c) if not r else (9 * c_in * r + r * c + c)
-            c_in = c
-        n_in, head = 2 * convs[-1] * config["image_size"] ** 2, 0
+        branch, c_out = _branch_parameters(config)
+        n_in, head = 2 * c_out * config["image_size"] ** 2, 0
         for i, h in enumerate(config["hidden"]):
-            r = config["dense_rank"] if i == 0 else 0
-            head += (n_in * h + h) if not r else (n_in * r + r * h + h)
+            head += _dense_parameters(n_in, h, config["dense_rank"] if i == 0 else 0)
             n_in = h
-        return 2 * branch + head + n_in * nj3 + nj3
+        return 2 * branch + head + _dense_parameters(n_in, nj3)
     if kind == "temporal":
-        branch, c_in = 0, config["in_channels"]
-        for c in config["conv_channels"]:
-            branch += 9 * c_in * c + c
-            c_in = c
-        d, h = config["frame_features"], config["temporal_hidden"]
-        n_feat = 2 * c_in * (config["image_size"] // config["pool"]) ** 2
-        total = 2 * branch + n_feat * d + d
-        total += (config["window"] * d * h + h) if config["temporal"] == "conv" else 3 * (d * h + h * h + 2 * h)
-        n_in = h
+        branch, c_out = _branch_parameters(config)
+        d, h, k = config["frame_features"], config["temporal_hidden"], config["newest_features"]
+        n_feat = 2 * c_out * (config["image_size"] // config["pool"]) ** 2
+        total = 2 * branch + _dense_parameters(n_feat, d, config["dense_rank"]) + 2 * d  # frame layer, batch norm
+        if config["temporal"] == "conv":
+            total += _dense_parameters(config["window"] * d, h) + 2 * h
+        else:
+            total += 3 * (d * h + h * h + 2 * h)
+        total += _dense_parameters(n_feat, k) if k else 0
+        n_in = h + k
         for width in config["hidden"]:
-            total += n_in * width + width
+            total += _dense_parameters(n_in, width)
             n_in = width
-        return total + n_in * nj3 + nj3
+        return total + _dense_parameters(n_in, nj3)
     convs, c_in, total = config["conv_channels"], config["in_channels"], 0
     for c in convs:
         total += 9 * c_in * c + c

@@ -129,6 +129,9 @@ def register(sub) -> None:
     p.add_argument("--pool", type=int, default=2,
                    help="temporal model: max pooling of the branches' feature maps before the frame layer "
                         "(1: none; default 2)")
+    p.add_argument("--newest-features", type=int, default=0, metavar="N",
+                   help="temporal model: the newest frame's own dense path of N units to the head, around the "
+                        "frame and temporal layers (0: none; default 0)")
     p.add_argument("--temporal", default="conv", choices=("conv", "gru"),
                    help="temporal model: window-wide causal temporal convolution or a GRU (default conv)")
     p.add_argument("--preset", default=None, choices=_PRESETS,
@@ -240,7 +243,7 @@ def _train(args) -> int:
     how, train, val = _train_val(args, ds)
     cfg = TrainConfig(**settings, seed=args.seed, threads=args.threads, max_minutes=args.max_minutes,
                       progress=not args.quiet, augment_shift_m=args.augment_shift_m, window=args.window,
-                      temporal=args.temporal, pool=args.pool)
+                      temporal=args.temporal, pool=args.pool, newest_features=args.newest_features)
     log = None if (args.quiet or args.json) else (lambda line: print(line, file=sys.stderr, flush=True))
     if log:
         log(f"{ds.name}: {len(train)} training frames, {len(val)} validation frames ({how} split)")

@@ -241,9 +241,13 @@ class TemporalConfig:
     convolution whose kernel spans the window (a dense layer over the
     ``window x frame_features`` stacked features) to ``temporal_hidden``
     units with batch norm and ReLU; or ``"gru"``, a GRU of ``temporal_hidden`` units run
-    over the window, its last state. Then dense layers ``hidden`` (ReLU,
-    dropout) and the linear ``25 x 3`` output. The newest frame's skeleton
-    is predicted; nothing after it is seen.
+    over the window, its last state. With ``newest_features`` > 0 the newest
+    frame also has a path of its own around the frame layer and the temporal
+    layer: one dense layer from its pooled branch features to that many units
+    (ReLU, dropout, no batch norm, as mm-Pose's head), joined to the temporal
+    layer's output. Then dense layers ``hidden`` (ReLU, dropout) and the
+    linear ``25 x 3`` output. The newest frame's skeleton is predicted;
+    nothing after it is seen.
 
     ``conv_ranks`` and ``dense_rank`` are for compressed variants
     (:mod:`pose.compress`), as in :class:`MmPoseConfig`; ``dense_rank`` is the
@@ -264,9 +268,12 @@ class TemporalConfig:
     n_joints: int = N_JOINTS
     conv_ranks: tuple = ()
     dense_rank: int = 0
+    newest_features: int = 0
 
     def __post_init__(self):
         self.branch_config()  # checks conv_ranks
+        if int(self.newest_features) < 0:
+            raise ParameterError(f"newest_features = {self.newest_features!r} must be >= 0 (0: no newest-frame path)")
         if not 0 <= int(self.dense_rank) <= min(self.branch_features, self.frame_features):
             raise ParameterError(f"dense_rank {self.dense_rank} is outside the allowed range "
                                  f"[0, {min(self.branch_features, self.frame_features)}]")
@@ -281,6 +288,12 @@ class TemporalConfig:
     def branch_features(self) -> int:
         """Flattened features of both branches of one frame."""
         return 2 * self.conv_channels[-1] * (self.image_size // max(int(self.pool), 1)) ** 2
+
+    @property
+    def cached_features(self) -> int:
+        """Width of the per-frame vector that :meth:`TemporalNet.frame_features` returns and a rolling
+        window caches: the frame layer's units, then the newest-frame path's."""
+        return int(self.frame_features) + int(self.newest_features)
 
     def branch_config(self) -> MmPoseConfig:
         """The per-frame branches' part of the config (mm-Pose's branches, its conv-rank checks)."""
@@ -316,13 +329,17 @@ class TemporalNet(_TargetAffine):
         # Batch norm removes the part common to all frames and scales what differs between them.
         self.frame = nn.Sequential(_linear(cfg.branch_features, cfg.frame_features, int(cfg.dense_rank)),
                                    nn.BatchNorm1d(cfg.frame_features), nn.ReLU(), nn.Dropout(cfg.mlp_dropout))
+        # the newest frame's own path (computed for every frame, as each is the newest once, and cached
+        # beside the frame layer's features; only the newest frame's is read)
+        self.newest = (nn.Sequential(nn.Linear(cfg.branch_features, int(cfg.newest_features)), nn.ReLU(),
+                                     nn.Dropout(cfg.mlp_dropout)) if cfg.newest_features else None)
         d, h = cfg.frame_features, cfg.temporal_hidden
         if cfg.temporal == "conv":
             self.temporal = nn.Sequential(nn.Linear(cfg.window * d, h), nn.BatchNorm1d(h), nn.ReLU(),
                                           nn.Dropout(cfg.mlp_dropout))
         else:
             self.temporal = nn.GRU(d, h, batch_first=True)
-        layers, n_in = [], h
+        layers, n_in = [], h + int(cfg.newest_features)
         for width in cfg.hidden:
             layers += [nn.Linear(n_in, width), nn.ReLU(), nn.Dropout(cfg.mlp_dropout)]
             n_in = width
@@ -335,17 +352,24 @@ class TemporalNet(_TargetAffine):
         return int(self.config.window)
 
     def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
-        """``(M, 2, 3, N, N)`` single frames -> ``(M, frame_features)``."""
+        """``(M, 2, 3, N, N)`` single frames -> ``(M, cached_features)``: the frame layer's, then the newest-frame path's."""
         a = self.pool(self.branch_xy(frames[:, 0])).flatten(1)
         b = self.pool(self.branch_xz(frames[:, 1])).flatten(1)
-        return self.frame(torch.cat([a, b], dim=1))
+        x = torch.cat([a, b], dim=1)
+        if self.newest is None:
+            return self.frame(x)
+        return torch.cat([self.frame(x), self.newest(x)], dim=1)
 
     def from_features(self, feats: torch.Tensor) -> torch.Tensor:
-        """``(B, window, frame_features)``, oldest first -> standardised ``(B, 25*3)``."""
+        """``(B, window, cached_features)``, oldest first -> standardised ``(B, 25*3)``."""
+        d = int(self.config.frame_features)
+        window_feats = feats[..., :d]
         if self.config.temporal == "conv":
-            z = self.temporal(feats.flatten(1))
+            z = self.temporal(window_feats.flatten(1))
         else:
-            z = self.temporal(feats)[1][-1]
+            z = self.temporal(window_feats)[1][-1]
+        if self.newest is not None:
+            z = torch.cat([z, feats[:, -1, d:]], dim=1)
         return self.head(z)
 
     def forward_standardised(self, x: torch.Tensor) -> torch.Tensor:
@@ -461,7 +485,7 @@ def _optimised_parts(net: TemporalNet):
         q = torch.ao.quantization.quantize_dynamic(copy.deepcopy(net).eval(), {nn.Linear, nn.GRU}, dtype=torch.qint8)
         cfg = net.config
         frame = torch.zeros(1, 2, cfg.in_channels, cfg.image_size, cfg.image_size)
-        feats = torch.zeros(1, cfg.window, cfg.frame_features)
+        feats = torch.zeros(1, cfg.window, cfg.cached_features)
         with torch.inference_mode(False), torch.no_grad():
             parts = [torch.jit.freeze(torch.jit.trace(_Part(q, w).eval(), (x,), check_trace=False))
                      for w, x in (("frame", frame), ("window", feats))]

@@ -77,6 +77,9 @@ class TrainConfig:
     pool : int
         Temporal model: max pooling of each branch's feature maps before the
         frame layer (1: none, the frame layer reads every pixel's features).
+    newest_features : int
+        Temporal model: width of the newest frame's own dense path to the head,
+        around the frame and temporal layers (0: none).
     chunk_frames : int
         Temporal model: training batches are made of runs of this many
         consecutive frames (``batch_size // chunk_frames`` of them), so each
@@ -111,6 +114,7 @@ class TrainConfig:
     window: int = 10
     temporal: str = "conv"
     pool: int = 2
+    newest_features: int = 0
     chunk_frames: int = 16
     target_scaling: str = "standard"
 
@@ -122,7 +126,7 @@ class TrainConfig:
         if self.temporal not in TEMPORAL_KINDS:
             raise ParameterError(f"temporal = {self.temporal!r} is unknown; allowed: {TEMPORAL_KINDS}")
         for name, low in (("epochs", 0), ("batch_size", 1), ("patience", 1), ("image_size", 1), ("window", 1),
-                          ("chunk_frames", 1), ("pool", 1)):
+                          ("chunk_frames", 1), ("pool", 1), ("newest_features", 0)):
             if int(getattr(self, name)) < low:
                 raise ParameterError(f"{name} = {getattr(self, name)!r} must be >= {low}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
@@ -348,7 +352,7 @@ def _train(train, val, cfg, model_config, log, init=None):
         offset, scale = target_stats(train.joints_m, cfg.target_scaling)
         if cfg.model == "temporal" and model_config is None:
             model_config = TemporalConfig(window=int(cfg.window), temporal=cfg.temporal, image_size=cfg.image_size,
-                                          pool=int(cfg.pool))
+                                          pool=int(cfg.pool), newest_features=int(cfg.newest_features))
         net = build_model(cfg.model, model_config)
         net.set_target_stats(offset, scale)
         encoder = encoder_for(cfg)

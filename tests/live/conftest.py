@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 
-def make_tiny_model(seed: int = 0, temporal: bool = False):
-    """Untrained two-radar image model (mm-Pose, or with ``temporal`` a window-3 temporal model)."""
+def make_tiny_model(seed: int = 0, temporal: bool = False, newest_features: int = 0):
+    """Untrained two-radar image model (mm-Pose, or with ``temporal`` a window-3 temporal model, with a
+    newest-frame path of ``newest_features`` units)."""
     import torch
 
     from pose.checkpoint import PoseModel
@@ -15,7 +16,7 @@ def make_tiny_model(seed: int = 0, temporal: bool = False):
     torch.manual_seed(seed)
     if temporal:
         net = TemporalNet(TemporalConfig(window=3, conv_channels=(4, 8), frame_features=16, temporal_hidden=16,
-                                         hidden=(16,))).eval()
+                                         hidden=(16,), newest_features=newest_features)).eval()
     else:
         net = MmPoseNet(MmPoseConfig(conv_channels=(4, 4, 8), hidden=(64, 32, 16))).eval()
     # a standing person 3 m in front of the radars: outputs land near it whatever the input
@@ -40,6 +41,11 @@ def tiny_model_path(tmp_path_factory):
 @pytest.fixture(scope="session")
 def temporal():
     return make_tiny_model(temporal=True)
+
+
+@pytest.fixture(scope="session")
+def temporal_newest():
+    return make_tiny_model(temporal=True, newest_features=8)
 
 
 @pytest.fixture(scope="session")

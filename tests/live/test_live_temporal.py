@@ -17,8 +17,11 @@ def _frames(n, seed=1):
     return (rng.random((n, 2, 3, 16, 16)) * (rng.random((n, 2, 3, 16, 16)) < 0.2)).astype(np.float32)
 
 
-def test_rolling_window_equals_the_offline_causal_windows_gaps_included(temporal):
-    """Streaming frame by frame gives what evaluation computes from the whole recording's windows."""
+@pytest.mark.parametrize("which", ["temporal", "temporal_newest"])
+def test_rolling_window_equals_the_offline_causal_windows_gaps_included(which, request):
+    """Streaming frame by frame gives what evaluation computes from the whole recording's windows
+    (with and without the newest frame's own path, whose features the window caches beside the others)."""
+    temporal = request.getfixturevalue(which)
     x = _frames(9)
     t = np.array([0.0, 0.05, 0.10, 0.15, 0.20, 0.60, 0.65, 0.70, 0.75])  # a 0.4 s gap: a new run at frame 5
     offline = temporal.predict_windows(x, window_indices_from_times(t, temporal.window))
@@ -44,7 +47,9 @@ def test_rolling_window_resets_on_time_going_back_and_given_period(temporal):
         RollingWindow(temporal.net, period_s=0)
 
 
-def test_temporal_backends_int8_close_to_fp32_and_others_refused(temporal):
+@pytest.mark.parametrize("which", ["temporal", "temporal_newest"])
+def test_temporal_backends_int8_close_to_fp32_and_others_refused(which, request):
+    temporal = request.getfixturevalue(which)
     x = _frames(12)
     table = compare_backends(temporal.net, x, repeat=3)
     assert set(table) == set(TEMPORAL_BACKENDS)

@@ -131,7 +131,9 @@ def test_predict_bounds_network_input(tmp_path, toy, capsys):
 @pytest.mark.parametrize("kind, config", [("mmpose", {}), ("mmpose", {"conv_channels": [3, 5], "hidden": [7],
                                                                        "dense_rank": 2, "conv_ranks": [0, 2]}),
                                           ("mmpose", {"hidden": [9], "image_size": 5}), ("mars", {}), ("mars", {"grid": 4}),
-                                          ("mean", {})])
+                                          ("mean", {}), ("temporal", {}), ("temporal", {"temporal": "gru"}),
+                                          ("temporal", {"newest_features": 64, "pool": 1, "window": 3}),
+                                          ("temporal", {"conv_ranks": [0, 4, 8], "dense_rank": 16, "hidden": []})])
 def test_parameter_count_matches_torch(kind, config):
     cfg = validate_model_config(kind, config)
     net = build_model(kind, {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()})

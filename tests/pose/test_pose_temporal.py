@@ -74,10 +74,10 @@ def test_run_ids_and_stream_windows():
         run_ids(np.arange(5), gap_factor=0.5)
 
 
-@pytest.mark.parametrize("kind", ["conv", "gru"])
-def test_causality(kind):
+@pytest.mark.parametrize("kind, newest", [("conv", 0), ("gru", 0), ("conv", 6)])
+def test_causality(kind, newest):
     torch.manual_seed(0)
-    net = TemporalNet(TemporalConfig(window=4, temporal=kind, **TINY)).eval()
+    net = TemporalNet(TemporalConfig(window=4, temporal=kind, newest_features=newest, **TINY)).eval()
     frames = torch.rand(12, 2, 3, 16, 16)
     windows = torch.from_numpy(window_indices_from_times(np.arange(12.0), 4))
     with torch.no_grad():
@@ -112,11 +112,12 @@ def _moving(n=48, seed=0, n_seq=3):
     return PoseDataset(Clouds.from_list(frames), np.array(joints), sequence=seq, timestamp_s=np.arange(n) * 0.05)
 
 
-def test_trains_a_few_steps_and_round_trips_through_a_checkpoint(tmp_path):
+@pytest.mark.parametrize("newest", [0, 6])
+def test_trains_a_few_steps_and_round_trips_through_a_checkpoint(tmp_path, newest):
     ds = _moving()
     train, val = ds.take(np.arange(36)), ds.take(np.arange(36, 48))
     cfg = TrainConfig(model="temporal", epochs=3, batch_size=16, chunk_frames=8, progress=False, window=5)
-    model = train_model(train, val, cfg, model_config=TemporalConfig(window=5, **TINY))
+    model = train_model(train, val, cfg, model_config=TemporalConfig(window=5, newest_features=newest, **TINY))
     h = model.history
     assert len(h["train_loss"]) == 3 and np.isfinite(h["train_loss"]).all() and h["train_loss"][-1] < h["train_loss"][0]
     assert model.info["window"]["frames"] == 5 and model.info["window"]["train_runs"] == 3
@@ -125,7 +126,7 @@ def test_trains_a_few_steps_and_round_trips_through_a_checkpoint(tmp_path):
     path = tmp_path / "t.pt"
     save_checkpoint(path, model)
     back = load_checkpoint(path)  # torch.load(weights_only=True) inside
-    assert back.kind == "temporal" and back.window == 5
+    assert back.kind == "temporal" and back.window == 5 and back.net.config.newest_features == newest
     np.testing.assert_array_equal(back.predict(val), pred)
     # live: one frame at a time gives the same skeletons as the windows of the whole run
     live = TemporalPredictor(back)
@@ -142,6 +143,8 @@ def test_trains_a_few_steps_and_round_trips_through_a_checkpoint(tmp_path):
     ({"pool": 3}, "does not divide"),
     ({"window": 0}, "window = 0"),
     ({"frame_features": 1 << 30}, "frame_features"),
+    ({"newest_features": -1}, "newest_features = -1"),
+    ({"dense_rank": -2}, "dense_rank = -2"),
 ])
 def test_checkpoint_refuses_bad_temporal_configs(tmp_path, change, message):
     net = TemporalNet(TemporalConfig(window=3, **TINY))
@@ -160,6 +163,8 @@ def test_config_errors():
         TemporalConfig(temporal="lstm")
     with pytest.raises(ParameterError, match="pool"):
         TemporalConfig(pool=3)
+    with pytest.raises(ParameterError, match="newest_features = -1"):
+        TemporalConfig(newest_features=-1)
     with pytest.raises(ParameterError, match="reads 4"):
         TemporalNet(TemporalConfig(window=4, **TINY))(torch.zeros(1, 3, 2, 3, 16, 16))
     with pytest.raises(ParameterError, match="temporal model"):
@@ -292,7 +297,31 @@ def test_cli_pool_option_reaches_the_model(tmp_path, capsys):
                  "--epochs", "1", "--quiet", "-o", str(model)]) == 0
     net = load_checkpoint(model).net
     assert net.config.pool == 1 and net.frame[0].in_features == 2 * 64 * 16 * 16  # every pixel's features
+    assert net.newest is None
+    assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--window", "3", "--newest-features",
+                 "32", "--epochs", "1", "--quiet", "-o", str(model)]) == 0
+    net = load_checkpoint(model).net
+    assert net.config.newest_features == 32 and net.newest[0].out_features == 32
+    assert net.head[0].in_features == net.config.temporal_hidden + 32
     capsys.readouterr()
     assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--pool", "0", "-o",
                  str(tmp_path / "x.pt")]) == 2
     assert "pool = 0" in capsys.readouterr().err
+
+
+def test_compress_keeps_the_newest_frame_path_and_full_rank_is_exact():
+    from pose.compress import compress_mmpose
+
+    torch.manual_seed(0)
+    net = TemporalNet(TemporalConfig(window=3, newest_features=8, **TINY)).eval()
+    frames = torch.rand(6, 2, 3, 16, 16) * (torch.rand(6, 2, 3, 16, 16) < 0.2)
+    windows = torch.from_numpy(window_indices_from_times(np.arange(6.0) * 0.05, 3))
+    with torch.no_grad():
+        base = net.forward_windows(frames, windows)
+        full = compress_mmpose(net, conv_ranks=TINY["conv_channels"], dense_rank=TINY["frame_features"],
+                               inputs=frames)
+        torch.testing.assert_close(full.forward_windows(frames, windows), base, atol=1e-4, rtol=0)
+        small = compress_mmpose(net, dense_rank=2, inputs=frames)
+    assert small.newest is not None and small.newest[0].weight.shape == net.newest[0].weight.shape
+    torch.testing.assert_close(small.newest[0].weight, net.newest[0].weight)  # kept as trained
+    assert isinstance(small.frame[0], torch.nn.Sequential)  # the frame layer factorised
