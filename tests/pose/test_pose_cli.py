@@ -9,25 +9,9 @@ from fmcw.pointcloud import PointCloud, save_npz
 from pose.data.recorded import save_recording
 
 
-def _recording(path, n=60, seed=0):
-    rng = np.random.default_rng(seed)
-    template = rng.normal(scale=0.3, size=(25, 3))
-    clouds, joints = [], []
-    for k in range(n):
-        c = np.array([np.sin(k / 7), 2.0 + 0.3 * np.cos(k / 5), 0.1 * np.sin(k / 3)])
-        m = int(rng.integers(5, 30))
-        xyz = c + rng.normal(scale=0.1, size=(m, 3))
-        clouds.append(PointCloud.from_fields(frame=k, timestamp_s=k * 0.05, x_m=xyz[:, 0], y_m=xyz[:, 1],
-                                             z_m=xyz[:, 2], rcs_db=rng.uniform(0, 30, m),
-                                             velocity_mps=rng.normal(size=m)))
-        joints.append(template + c)
-    save_recording(path, clouds, np.array(joints), np.arange(n) * 0.05, subject=1)
-    return clouds
-
-
-def test_train_evaluate_predict(tmp_path, capsys):
+def test_train_evaluate_predict(tmp_path, capsys, moving_recording):
     rec = tmp_path / "rec.npz"
-    clouds = _recording(rec)
+    clouds = moving_recording(rec)
     model = tmp_path / "m.pt"
     assert main(["pose", "train", "--data", str(rec), "--model", "mars", "--epochs", "2", "--seed", "1",
                  "--quiet", "-o", str(model), "--json"]) == 0
@@ -80,10 +64,10 @@ def test_bad_data_exits_2(tmp_path, capsys):
     assert main(["pose", "train", "--data", "mars", "--subjects", "x", "-o", str(tmp_path / "m.pt")]) == 2
 
 
-def test_predict_two_radars_from_two_files(tmp_path, capsys):
+def test_predict_two_radars_from_two_files(tmp_path, capsys, moving_recording):
     """R-2 clouds given with --r2 (as two `fmcw process` outputs) == the same clouds as r2_* arrays of one file."""
     rng = np.random.default_rng(3)
-    r1 = _recording(tmp_path / "r1.npz", n=40, seed=3)
+    r1 = moving_recording(tmp_path / "r1.npz", n=40, seed=3)
     r2 = [PointCloud.from_fields(frame=c.frame, timestamp_s=c.timestamp_s + 0.004, x_m=c.points["x_m"],
                                  y_m=c.points["y_m"], z_m=c.points["z_m"] + rng.normal(scale=0.05, size=len(c)),
                                  rcs_db=c.points["rcs_db"], velocity_mps=c.points["velocity_mps"]) for c in r1]

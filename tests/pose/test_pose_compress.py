@@ -110,21 +110,9 @@ def test_fine_tuning_starts_from_the_given_model(toy):
         train_model(ds, None, TrainConfig(model="mars", epochs=1, progress=False), init=start)
 
 
-def test_compress_cli(tmp_path, capsys):
-    from fmcw.pointcloud import PointCloud
-    from pose.data.recorded import save_recording
-
-    rng = np.random.default_rng(0)
-    clouds, joints = [], []
-    template = rng.normal(scale=0.3, size=(25, 3))
-    for k in range(50):
-        c = np.array([np.sin(k / 7), 2.0 + 0.3 * np.cos(k / 5), 0.1 * np.sin(k / 3)])
-        xyz = c + rng.normal(scale=0.1, size=(15, 3))
-        clouds.append(PointCloud.from_fields(frame=k, timestamp_s=k * 0.05, x_m=xyz[:, 0], y_m=xyz[:, 1],
-                                             z_m=xyz[:, 2], rcs_db=rng.uniform(0, 30, 15)))
-        joints.append(template + c)
+def test_compress_cli(tmp_path, capsys, moving_recording):
     rec = tmp_path / "rec.npz"
-    save_recording(rec, clouds, np.array(joints), np.arange(50) * 0.05, subject=1)
+    moving_recording(rec, n=50, points=15, velocity=False)
     full = tmp_path / "full.pt"
     assert main(["pose", "train", "--data", str(rec), "--epochs", "1", "--quiet", "-o", str(full)]) == 0
     capsys.readouterr()

@@ -8,30 +8,14 @@ from fmcw.chain import Chain
 from fmcw.cli import main
 from fmcw.config import RadarConfig
 from fmcw.limits import LimitError
-from fmcw.pointcloud import PointCloud, save_npz
+from fmcw.pointcloud import save_npz
 from fmcw.provenance import chain_provenance
 from pose.checkpoint import PoseModel, load_checkpoint, parameter_count, save_checkpoint, validate_model_config
 from pose.data import Clouds, PoseDataset
-from pose.data.recorded import save_recording
 from pose.encode import MarsEncoder
 from pose.errors import CheckpointError
 from pose.model import MODELS, build_model, count_parameters
 from pose.train import training_provenance
-
-
-def _frames(n=40, seed=0):
-    rng = np.random.default_rng(seed)
-    template = rng.normal(scale=0.3, size=(25, 3))
-    clouds, joints = [], []
-    for k in range(n):
-        c = np.array([np.sin(k / 7), 2.0 + 0.3 * np.cos(k / 5), 0.1 * np.sin(k / 3)])
-        m = int(rng.integers(5, 20))
-        xyz = c + rng.normal(scale=0.1, size=(m, 3))
-        clouds.append(PointCloud.from_fields(frame=k, timestamp_s=k * 0.05, x_m=xyz[:, 0], y_m=xyz[:, 1],
-                                             z_m=xyz[:, 2], rcs_db=rng.uniform(0, 30, m),
-                                             velocity_mps=rng.normal(size=m)))
-        joints.append(template + c)
-    return clouds, np.array(joints)
 
 
 @pytest.fixture(scope="module")
@@ -42,12 +26,11 @@ def records():
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory, records):
+def trained(tmp_path_factory, records, moving_recording):
     """A tiny MARS-CNN trained one epoch on clouds made without peak grouping."""
     d = tmp_path_factory.mktemp("prov")
-    clouds, joints = _frames()
     rec = d / "rec.npz"
-    save_recording(rec, clouds, joints, np.arange(len(clouds)) * 0.05, subject=1, provenance=records["ungrouped"])
+    clouds = moving_recording(rec, n=40, points=(5, 20), provenance=records["ungrouped"])
     model = d / "m.pt"
     assert main(["pose", "train", "--data", str(rec), "--model", "mars", "--epochs", "1", "--quiet",
                  "-o", str(model)]) == 0

@@ -9,10 +9,9 @@ import pytest
 import torch
 
 from fmcw.cli import main
-from fmcw.pointcloud import PointCloud, save_npz
+from fmcw.pointcloud import save_npz
 from pose.checkpoint import PoseModel, load_checkpoint, save_checkpoint
 from pose.data import Clouds, PoseDataset, split
-from pose.data.recorded import save_recording
 from pose.data.windows import run_ids, window_indices, window_indices_from_times
 from pose.errors import CheckpointError, ParameterError
 from pose.model import TemporalConfig, TemporalNet, TemporalPredictor, config_dict
@@ -180,24 +179,9 @@ def test_unit_target_scaling_spans_zero_to_one():
     assert np.allclose(scale[0], scale[7])  # one range per axis for every joint
 
 
-def _recording(path, n=40, seed=0):
-    rng = np.random.default_rng(seed)
-    template = rng.normal(scale=0.3, size=(25, 3))
-    clouds, joints = [], []
-    for k in range(n):
-        c = np.array([np.sin(k / 7), 2.0 + 0.3 * np.cos(k / 5), 0.1 * np.sin(k / 3)])
-        xyz = c + rng.normal(scale=0.1, size=(12, 3))
-        t = k * 0.05 + (1.0 if k >= 25 else 0.0)  # a pause of 1 s: two runs
-        clouds.append(PointCloud.from_fields(frame=k, timestamp_s=t, x_m=xyz[:, 0], y_m=xyz[:, 1], z_m=xyz[:, 2],
-                                             rcs_db=rng.uniform(0, 30, 12), velocity_mps=rng.normal(size=12)))
-        joints.append(template + c)
-    save_recording(path, clouds, np.array(joints), np.array([c.timestamp_s for c in clouds]), subject=1)
-    return clouds
-
-
-def test_cli_train_evaluate_predict_compress(tmp_path, capsys):
+def test_cli_train_evaluate_predict_compress(tmp_path, capsys, moving_recording):
     rec = tmp_path / "rec.npz"
-    clouds = _recording(rec)
+    clouds = moving_recording(rec, n=40, points=12, pause_after=24)
     model = tmp_path / "t.pt"
     assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--window", "4", "--epochs", "1",
                  "--quiet", "--json", "-o", str(model)]) == 0
@@ -239,9 +223,9 @@ def test_cli_train_evaluate_predict_compress(tmp_path, capsys):
     assert "already compressed" in capsys.readouterr().err
 
 
-def test_cli_paper_preset(tmp_path, capsys):
+def test_cli_paper_preset(tmp_path, capsys, moving_recording):
     rec = tmp_path / "rec.npz"
-    _recording(rec)
+    moving_recording(rec, n=40, points=12, pause_after=24)
     model = tmp_path / "p.pt"
     assert main(["pose", "train", "--data", str(rec), "--preset", "paper", "--epochs", "1", "--quiet",
                  "-o", str(model)]) == 0
@@ -289,9 +273,9 @@ def test_overfits_64_real_mars_frames_well_below_the_mean_pose(data_file):
     assert float(loss.detach()) < 0.75  # the mean pose scores 1.0
 
 
-def test_cli_pool_option_reaches_the_model(tmp_path, capsys):
+def test_cli_pool_option_reaches_the_model(tmp_path, capsys, moving_recording):
     rec = tmp_path / "rec.npz"
-    _recording(rec)
+    moving_recording(rec, n=40, points=12, pause_after=24)
     model = tmp_path / "p1.pt"
     assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--window", "3", "--pool", "1",
                  "--epochs", "1", "--quiet", "-o", str(model)]) == 0
