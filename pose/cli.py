@@ -124,15 +124,19 @@ def register(sub) -> None:
     _add_split_args(p)
     p.add_argument("--model", default=None, choices=_MODELS,
                    help="network (default mmpose); temporal: causal multi-frame model over --window frames")
-    p.add_argument("--window", type=int, default=10,
+    p.add_argument("--window", type=int, default=None,
                    help="temporal model: frames per window, the newest and the ones before it (default 10)")
-    p.add_argument("--pool", type=int, default=2,
+    p.add_argument("--pool", type=int, default=None,
                    help="temporal model: max pooling of the branches' feature maps before the frame layer "
                         "(1: none; default 2)")
-    p.add_argument("--newest-features", type=int, default=0, metavar="N",
+    p.add_argument("--newest-features", type=int, default=None, metavar="N",
                    help="temporal model: the newest frame's own dense path of N units to the head, around the "
                         "frame and temporal layers (0: none; default 0)")
-    p.add_argument("--temporal", default="conv", choices=("conv", "gru"),
+    p.add_argument("--chunk-frames", type=int, default=None, metavar="N",
+                   help="temporal model: each training batch is made of runs of N consecutive frames, so a "
+                        "frame's features serve every window that holds it (smaller: more varied batches, "
+                        "slower epochs; default 16)")
+    p.add_argument("--temporal", default=None, choices=("conv", "gru"),
                    help="temporal model: window-wide causal temporal convolution or a GRU (default conv)")
     p.add_argument("--preset", default=None, choices=_PRESETS,
                    help="paper: the mm-Pose paper's network and input (mmpose, depth order, power channel, "
@@ -206,6 +210,10 @@ def register(sub) -> None:
     p.set_defaults(func=_predict)
 
 
+#: Options of ``pose train`` that only the temporal model reads (TrainConfig fields; unset: its defaults).
+_TEMPORAL_OPTIONS = ("window", "pool", "temporal", "newest_features", "chunk_frames")
+
+
 def _train_settings(args) -> dict:
     """TrainConfig fields from the options, ``--preset`` applied (a conflicting explicit option is an error)."""
     from .errors import ParameterError
@@ -223,6 +231,13 @@ def _train_settings(args) -> dict:
         epochs = given["epochs"] if given["epochs"] is not None else out["epochs"]
         out["patience"] = max(1, int(epochs))  # a fixed number of epochs, as the paper trains
     out.update({k: v for k, v in given.items() if v is not None})
+    for key in _TEMPORAL_OPTIONS:  # the temporal model's own options: refused for another network, never ignored
+        value = getattr(args, key)
+        if value is not None:
+            if out["model"] != "temporal":
+                raise ParameterError(f"--{key.replace('_', '-')} applies to --model temporal only; "
+                                     f"this trains {out['model']!r}")
+            out[key] = value
     if args.preset == "paper" and args.augment_shift_m:
         raise ParameterError("--augment-shift-m conflicts with --preset paper (the paper does not augment)")
     return out
@@ -242,8 +257,7 @@ def _train(args) -> int:
     ds = _load(args)
     how, train, val = _train_val(args, ds)
     cfg = TrainConfig(**settings, seed=args.seed, threads=args.threads, max_minutes=args.max_minutes,
-                      progress=not args.quiet, augment_shift_m=args.augment_shift_m, window=args.window,
-                      temporal=args.temporal, pool=args.pool, newest_features=args.newest_features)
+                      progress=not args.quiet, augment_shift_m=args.augment_shift_m)
     log = None if (args.quiet or args.json) else (lambda line: print(line, file=sys.stderr, flush=True))
     if log:
         log(f"{ds.name}: {len(train)} training frames, {len(val)} validation frames ({how} split)")

@@ -283,14 +283,25 @@ def test_cli_pool_option_reaches_the_model(tmp_path, capsys, moving_recording):
     assert net.config.pool == 1 and net.frame[0].in_features == 2 * 64 * 16 * 16  # every pixel's features
     assert net.newest is None
     assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--window", "3", "--newest-features",
-                 "32", "--epochs", "1", "--quiet", "-o", str(model)]) == 0
-    net = load_checkpoint(model).net
+                 "32", "--chunk-frames", "4", "--epochs", "1", "--quiet", "-o", str(model)]) == 0
+    back = load_checkpoint(model)
+    net = back.net
+    assert back.info["config"]["chunk_frames"] == 4
     assert net.config.newest_features == 32 and net.newest[0].out_features == 32
     assert net.head[0].in_features == net.config.temporal_hidden + 32
     capsys.readouterr()
     assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--pool", "0", "-o",
                  str(tmp_path / "x.pt")]) == 2
     assert "pool = 0" in capsys.readouterr().err
+    assert main(["pose", "train", "--data", str(rec), "--model", "temporal", "--chunk-frames", "0", "-o",
+                 str(tmp_path / "x.pt")]) == 2
+    assert "chunk_frames = 0" in capsys.readouterr().err
+    for option in ("--window", "--pool", "--newest-features", "--chunk-frames"):  # never ignored silently
+        assert main(["pose", "train", "--data", str(rec), "--model", "mmpose", option, "2", "-o",
+                     str(tmp_path / "x.pt")]) == 2
+        assert f"{option} applies to --model temporal only; this trains 'mmpose'" in capsys.readouterr().err
+    assert main(["pose", "train", "--data", str(rec), "--temporal", "gru", "-o", str(tmp_path / "x.pt")]) == 2
+    assert "--temporal applies to --model temporal only" in capsys.readouterr().err
 
 
 def test_compress_keeps_the_newest_frame_path_and_full_rank_is_exact():
