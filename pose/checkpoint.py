@@ -339,7 +339,7 @@ def parameter_count(kind: str, config: dict) -> int:
             total += _dense_parameters(config["window"] * d, h) + 2 * h
         else:
             total += 3 * (d * h + h * h + 2 * h)
-        total += _dense_parameters(n_feat, k) if k else 0
+        total += _dense_parameters(n_feat, k, config["dense_rank"]) if k else 0
         n_in = h + k
         for width in config["hidden"]:
             total += _dense_parameters(n_in, width)

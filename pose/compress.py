@@ -22,7 +22,8 @@ on the responses of the already compressed layers before it.
 
 The temporal model (:class:`pose.model.TemporalNet`) runs the same two
 branches on every frame, then pools them into its frame layer (8192 x 256
-at the defaults): its convolutions and that frame layer are compressed the
+at the defaults): its convolutions and that frame layer (and the
+newest-frame path, which reads the same pooled features) are compressed the
 same way, and its temporal layer and head are kept.
 
 The result is a plain :class:`pose.model.MmPoseNet` (or ``TemporalNet``) whose config records
@@ -121,9 +122,12 @@ def _dense_input(net, feats):
     return torch.cat([f.flatten(1) for f in feats], dim=1)
 
 
-def _first_dense(net) -> tuple:
-    """``(container, index)`` of the first dense layer: mm-Pose's head, the temporal model's frame layer."""
-    return (net.frame, 0) if isinstance(net, TemporalNet) else (net.head, 0)
+def _first_dense(net) -> list:
+    """``(container, index)`` of each dense layer that reads the branch features: mm-Pose's first head
+    layer; the temporal model's frame layer, and its newest-frame path when it has one."""
+    if not isinstance(net, TemporalNet):
+        return [(net.head, 0)]
+    return [(net.frame, 0)] + ([(net.newest, 0)] if net.newest is not None else [])
 
 
 def compress_mmpose(net, *, conv_ranks=(), dense_rank: int = 0, inputs: torch.Tensor | None = None):
@@ -133,8 +137,9 @@ def compress_mmpose(net, *, conv_ranks=(), dense_rank: int = 0, inputs: torch.Te
     ----------
     net : MmPoseNet or TemporalNet
         Trained, all layers full rank. For a temporal model the mm-Pose
-        branches it runs on every frame and its frame layer (the first dense
-        layer) are compressed; the temporal layer and the head are kept.
+        branches it runs on every frame, its frame layer and its newest-frame
+        path (the dense layers that read the branches) are compressed; the
+        temporal layer and the head are kept.
     conv_ranks : sequence of int
         Per convolution of each branch, 0 (keep) or a rank; empty keeps all.
     dense_rank : int
@@ -177,8 +182,8 @@ def compress_mmpose(net, *, conv_ranks=(), dense_rank: int = 0, inputs: torch.Te
             feats.append(h)
         if new_cfg.dense_rank:
             head_in = None if inputs is None else _dense_input(out, feats)
-            container, i = _first_dense(out)
-            container[i] = _factorised_linear(_first_dense(src)[0][i], new_cfg.dense_rank, head_in)
+            for (container, i), (s_container, _) in zip(_first_dense(out), _first_dense(src)):
+                container[i] = _factorised_linear(s_container[i], new_cfg.dense_rank, head_in)
     check = type(net)(new_cfg)  # the compressed network is what its config builds: it saves and loads
     check.load_state_dict(out.state_dict())
     return out.eval()

@@ -251,7 +251,8 @@ class TemporalConfig:
 
     ``conv_ranks`` and ``dense_rank`` are for compressed variants
     (:mod:`pose.compress`), as in :class:`MmPoseConfig`; ``dense_rank`` is the
-    rank of the frame layer (the first dense layer).
+    rank of the dense layers that read the branch features: the frame layer
+    and the newest-frame path.
     """
 
     window: int = 10
@@ -274,9 +275,9 @@ class TemporalConfig:
         self.branch_config()  # checks conv_ranks
         if int(self.newest_features) < 0:
             raise ParameterError(f"newest_features = {self.newest_features!r} must be >= 0 (0: no newest-frame path)")
-        if not 0 <= int(self.dense_rank) <= min(self.branch_features, self.frame_features):
-            raise ParameterError(f"dense_rank {self.dense_rank} is outside the allowed range "
-                                 f"[0, {min(self.branch_features, self.frame_features)}]")
+        widest = min(self.branch_features, self.frame_features, int(self.newest_features) or self.frame_features)
+        if not 0 <= int(self.dense_rank) <= widest:
+            raise ParameterError(f"dense_rank {self.dense_rank} is outside the allowed range [0, {widest}]")
         if self.temporal not in TEMPORAL_KINDS:
             raise ParameterError(f"temporal = {self.temporal!r} is unknown; allowed: {TEMPORAL_KINDS}")
         if int(self.window) < 1:
@@ -331,8 +332,8 @@ class TemporalNet(_TargetAffine):
                                    nn.BatchNorm1d(cfg.frame_features), nn.ReLU(), nn.Dropout(cfg.mlp_dropout))
         # the newest frame's own path (computed for every frame, as each is the newest once, and cached
         # beside the frame layer's features; only the newest frame's is read)
-        self.newest = (nn.Sequential(nn.Linear(cfg.branch_features, int(cfg.newest_features)), nn.ReLU(),
-                                     nn.Dropout(cfg.mlp_dropout)) if cfg.newest_features else None)
+        self.newest = (nn.Sequential(_linear(cfg.branch_features, int(cfg.newest_features), int(cfg.dense_rank)),
+                                     nn.ReLU(), nn.Dropout(cfg.mlp_dropout)) if cfg.newest_features else None)
         d, h = cfg.frame_features, cfg.temporal_hidden
         if cfg.temporal == "conv":
             self.temporal = nn.Sequential(nn.Linear(cfg.window * d, h), nn.BatchNorm1d(h), nn.ReLU(),

@@ -304,11 +304,11 @@ def test_cli_pool_option_reaches_the_model(tmp_path, capsys, moving_recording):
     assert "--temporal applies to --model temporal only" in capsys.readouterr().err
 
 
-def test_compress_keeps_the_newest_frame_path_and_full_rank_is_exact():
+def test_compress_factorises_the_newest_frame_path_too_and_full_rank_is_exact():
     from pose.compress import compress_mmpose
 
     torch.manual_seed(0)
-    net = TemporalNet(TemporalConfig(window=3, newest_features=8, **TINY)).eval()
+    net = TemporalNet(TemporalConfig(window=3, newest_features=TINY["frame_features"], **TINY)).eval()
     frames = torch.rand(6, 2, 3, 16, 16) * (torch.rand(6, 2, 3, 16, 16) < 0.2)
     windows = torch.from_numpy(window_indices_from_times(np.arange(6.0) * 0.05, 3))
     with torch.no_grad():
@@ -317,6 +317,8 @@ def test_compress_keeps_the_newest_frame_path_and_full_rank_is_exact():
                                inputs=frames)
         torch.testing.assert_close(full.forward_windows(frames, windows), base, atol=1e-4, rtol=0)
         small = compress_mmpose(net, dense_rank=2, inputs=frames)
-    assert small.newest is not None and small.newest[0].weight.shape == net.newest[0].weight.shape
-    torch.testing.assert_close(small.newest[0].weight, net.newest[0].weight)  # kept as trained
-    assert isinstance(small.frame[0], torch.nn.Sequential)  # the frame layer factorised
+    for layer in (small.frame[0], small.newest[0]):  # both dense layers that read the branches factorised
+        assert isinstance(layer, torch.nn.Sequential) and layer[0].out_features == 2
+    torch.testing.assert_close(small.head[0].weight, net.head[0].weight)  # the head kept as trained
+    back = TemporalNet(small.config)
+    back.load_state_dict(small.state_dict())  # what the config builds: it saves and loads
