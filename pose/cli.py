@@ -135,7 +135,7 @@ def register(sub) -> None:
     p.add_argument("--chunk-frames", type=int, default=None, metavar="N",
                    help="temporal model: each training batch is made of runs of N consecutive frames, so a "
                         "frame's features serve every window that holds it (smaller: more varied batches, "
-                        "slower epochs; default 16)")
+                        "slower epochs; default 4)")
     p.add_argument("--temporal", default=None, choices=("conv", "gru"),
                    help="temporal model: window-wide causal temporal convolution or a GRU (default conv)")
     p.add_argument("--preset", default=None, choices=_PRESETS,

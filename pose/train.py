@@ -84,6 +84,10 @@ class TrainConfig:
         Temporal model: training batches are made of runs of this many
         consecutive frames (``batch_size // chunk_frames`` of them), so each
         frame's features are computed once for every window that holds it.
+        Short runs make varied batches (16 runs of 4 frames: batch norm and
+        the gradient see 16 moments of the data, not 4), at about twice the
+        feature work of runs of 16 (``pose/RESULTS.md``: 7.7 against 9.5 cm
+        mean MAE on the simulated test people).
     target_scaling : {"standard", "unit"}
         ``"standard"``: targets z-scored per coordinate (the toolkit's
         default); ``"unit"``: scaled to [0, 1] over the training joints'
@@ -115,7 +119,7 @@ class TrainConfig:
     temporal: str = "conv"
     pool: int = 2
     newest_features: int = 0
-    chunk_frames: int = 16
+    chunk_frames: int = 4
     target_scaling: str = "standard"
 
     def __post_init__(self):
