@@ -175,7 +175,7 @@ def register(sub) -> None:
                                           "fine-tuned on training data)")
     p.add_argument("model", help="trained full-rank mm-Pose or temporal model file (.pt)")
     _add_data_args(p)
-    p.add_argument("--dense-rank", type=int, default=64, help="rank of the first dense layer (the temporal model: its frame layer; 0: keep; default 64)")
+    p.add_argument("--dense-rank", type=int, default=64, help="rank of the first dense layer (the temporal model: its frame layer and newest-frame path; 0: keep; default 64)")
     p.add_argument("--conv-ranks", default="0,0,16",
                    help="per-convolution ranks of each branch, 0 = keep (default 0,0,16)")
     p.add_argument("--calibration-frames", type=int, default=1024,
