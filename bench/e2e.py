@@ -224,7 +224,8 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
         predict.reset()
     t = _loop(cfg, model, predict, sim, int(frames))
     ms = {k: v * 1e3 for k, v in t.items()}
-    e2e_med = float(np.median(ms["e2e"]))
+    e2e = _stats_ms(t["e2e"])
+    e2e_med = e2e["median_ms"]
     n_workers = int(workers or os.cpu_count() or 1)
     rates = []
     if n_workers > 1:
@@ -247,7 +248,7 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
             raise ParameterError(f"--temporal-model {temporal_model}: a {tmodel.kind} model, not a temporal one")
         temporal = _temporal(cfg, tmodel, xs, sim, frames, backend_repeat, tolerance_cm, temporal_model, window)
     return {
-        "e2e": _stats_ms(t["e2e"]),
+        "e2e": e2e,
         "stages": {k: float(np.median(ms[k])) for k in ("chain_r1", "chain_r2", "encode", "model")},
         "backend": chosen,
         "frames_per_s_one_core": 1e3 / e2e_med,

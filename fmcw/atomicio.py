@@ -219,13 +219,10 @@ def atomic_output(path, mode: str = "wb", *, what: str = "output", encoding: str
             raise _convert(exc, what, target) from None
         try:
             yield handle
-        except OSError as exc:
+        except BaseException as exc:  # a failed write, Ctrl-C, a failure of the caller
             _abandon(handle)
-            if _is_ours(exc, None, target):
+            if isinstance(exc, OSError) and _is_ours(exc, None, target):
                 raise _convert(exc, what, target) from None
-            raise
-        except BaseException:  # Ctrl-C, a failure of the caller
-            _abandon(handle)
             raise
         try:
             handle.close()
