@@ -27,7 +27,11 @@ from pathlib import Path
 
 from .errors import FmcwError
 
-__all__ = ["NotARegularFileError", "regular_file", "open_untrusted", "describe_file_mode"]
+__all__ = ["NotARegularFileError", "regular_file", "open_untrusted", "describe_file_mode", "read_bounded", "excerpt",
+           "EXCERPT_CHARS"]
+
+#: Characters of a value from outside that a message may quote (:func:`excerpt`).
+EXCERPT_CHARS = 40
 
 
 class NotARegularFileError(FmcwError, ValueError):
@@ -103,3 +107,103 @@ def open_untrusted(path, mode: str = "rb", *, what: str = "file", buffering: int
     except BaseException:
         os.close(fd)
         raise
+
+
+def excerpt(value, max_chars: int = EXCERPT_CHARS) -> str:
+    """A short, escaped excerpt of a value from outside, for messages.
+
+    Strings are cut to ``max_chars`` characters and written with :func:`ascii`
+    (control characters, newlines and non-ASCII escaped, so a message stays
+    one line and short); other values by their ``repr``, cut the same way
+    (a huge list is never turned into text whole).
+
+    Examples
+    --------
+    >>> print(excerpt("root:x:0:0:root"))
+    'root:x:0:0:root'
+    >>> print(excerpt("x" * 100, 8))
+    'xxxxxxxx'... (100 characters)
+    >>> print(excerpt(list(range(200000)), 12))
+    [0, 1, 2, 3,...
+    """
+    if isinstance(value, str):
+        if len(value) <= max_chars:
+            return ascii(value)
+        return f"{ascii(value[:max_chars])}... ({len(value)} characters)"
+    text = ascii(_safe_repr(value, max_chars))[1:-1]
+    return text if len(text) <= max_chars else text[:max_chars] + "..."
+
+
+def _safe_repr(value, max_chars):
+    """``repr(value)``, computed without building the repr of a huge container first."""
+    if isinstance(value, (list, tuple)) and len(value) > max_chars:
+        head = repr(type(value)(value[:max_chars]))
+        return head[:-1] + ", ...]" if isinstance(value, list) else head[:-1] + ", ...)"
+    if isinstance(value, dict) and len(value) > max_chars:
+        return "{" + ", ".join(f"{k!r}: ..." for k in list(value)[:max_chars]) + ", ...}"
+    try:
+        return repr(value)
+    except (RecursionError, ValueError):  # deep nesting; an int too long to print
+        return f"<{type(value).__name__}>"
+
+
+def _inside(real: str, folder: str) -> bool:
+    try:
+        return os.path.commonpath([real, folder]) == folder
+    except ValueError:
+        return False
+
+
+def read_bounded(path, *, max_bytes: int, what: str = "file", folder=None) -> bytes:
+    """The bytes of a small regular file from outside, or a clear error; never hangs, never reads more.
+
+    Parameters
+    ----------
+    path : path-like
+    max_bytes : int
+        The file may hold at most this many bytes (checked on the opened
+        descriptor before reading, and again on what was read).
+    what : str
+        What the file is, for messages (``"capture sidecar"``).
+    folder : path-like, optional
+        The file must lie in this folder: a symbolic link that leads out of
+        it is refused without being opened (the message does not name where
+        it leads).
+
+    Raises
+    ------
+    FmcwError
+        Missing, not a regular file (a FIFO, a device: refused without
+        blocking), a link out of ``folder``, unreadable, or over ``max_bytes``.
+    """
+    p = Path(path)
+    target = os.fspath(p)
+    if folder is not None:
+        base = os.path.realpath(folder)
+        target = os.path.realpath(p)
+        if not _inside(target, base):
+            raise NotARegularFileError(f"{what} {p} is a link to a file outside its folder {folder}; refusing to "
+                                       "read it")
+    try:
+        fd = os.open(target, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+                     | (getattr(os, "O_NOFOLLOW", 0) if folder is not None else 0))
+    except FileNotFoundError:
+        raise FmcwError(f"{what} {p} does not exist") from None
+    except IsADirectoryError:
+        raise NotARegularFileError(f"{what} {p} is a folder, not a regular file; refusing to read it") from None
+    except OSError as exc:
+        raise FmcwError(f"{what} {p} cannot be opened: {exc.strerror or exc}") from None
+    with os.fdopen(fd, "rb", buffering=0) as handle:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            _refuse(p, what, st.st_mode)
+        if st.st_size > max_bytes:
+            raise FmcwError(f"{what} {p}: {st.st_size} bytes is over the limit of {max_bytes} bytes")
+        os.set_blocking(fd, True)
+        try:
+            data = handle.read(max_bytes + 1)  # the file may grow between fstat and read
+        except OSError as exc:
+            raise FmcwError(f"{what} {p} cannot be read: {exc.strerror or exc}") from None
+    if len(data) > max_bytes:
+        raise FmcwError(f"{what} {p}: over the limit of {max_bytes} bytes")
+    return data

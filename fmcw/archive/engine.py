@@ -129,18 +129,18 @@ def capture_start_utc(first) -> str | None:
     the start, to the second) and in ``scene.json`` one folder up
     (``fmcw simulate``: ``frames.start_utc``).
     """
-    from ..capture.profile import sidecar_path
+    from ..capture.profile import read_sidecar_json, sidecar_path
 
     first = Path(first)
 
-    def load(p):
-        try:
-            if p.is_file() and p.stat().st_size < (64 << 20):
-                doc = json.loads(p.read_text(encoding="utf-8"))
-                return doc if isinstance(doc, dict) else None
-        except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+    def load(p):  # regular files only, size-capped, no link out of their folder (the profile finder refuses those)
+        if not os.path.lexists(p):
             return None
-        return None
+        try:
+            doc = read_sidecar_json(p)
+        except FmcwError:
+            return None
+        return doc if isinstance(doc, dict) else None
 
     doc = load(sidecar_path(first))
     candidates = [doc.get("start_utc") if doc else None]

@@ -73,6 +73,7 @@ __all__ = [
     "profile_copy_path",
     "write_capture_profile",
     "read_capture_sidecar",
+    "read_sidecar_json",
     "find_capture_profile",
     "check_capture_input",
     "check_capture_size",
@@ -87,7 +88,8 @@ SIDECAR_FORMAT = "fmcw-capture-profile"
 SIDECAR_VERSION = 1
 _RECORD_FORMAT = "fmcw-record-sidecar"  # hw.dca1000.record's record.json
 _SCENE_FORMAT = "fmcw-simulate-sidecar"  # fmcw.simulate.sidecar's scene.json
-_SIDECAR_MAX_BYTES = 64 << 20
+#: Largest sidecar JSON read (one is a few KB; ``scene.json`` holds a profile and a scene).
+_SIDECAR_MAX_BYTES = 1 << 20
 _SNIFF_BYTES = 4096
 _CLI_WORDS = re.compile(
     r"^[ \t]*(sensorStop|sensorStart|flushCfg|dfeDataOutputMode|channelCfg|adcCfg|adcbufCfg|profileCfg|chirpCfg|"
@@ -246,28 +248,108 @@ def write_capture_profile(capture_path, cfg, *, capture_format, files=None, stre
 
 
 # ----------------------------------------------------------------- reading
-def _read_json(path: Path):
+#: Formats a sidecar may name (``capture.format``).
+_CAPTURE_FORMATS = ("studio", "cli", "packets", "pcap", "npy")
+#: Most file names one sidecar may list (a split capture of 1 GiB parts at the size limit of any disk).
+_MAX_SIDECAR_FILES = 4096
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def read_sidecar_json(path, *, folder=None, what="capture sidecar"):
+    """The JSON value of a sidecar file, read the way a profile is: never hanging, never large.
+
+    A regular file only (a FIFO or a device is refused without blocking), at
+    most :data:`_SIDECAR_MAX_BYTES`, and never through a symbolic link that
+    leads out of ``folder`` (default: the sidecar's own folder). A message
+    never quotes the file's content.
+
+    Raises
+    ------
+    CaptureError
+    """
+    from ..untrusted import read_bounded
+
+    path = Path(path)
     try:
-        if path.stat().st_size > _SIDECAR_MAX_BYTES:
-            raise CaptureError(f"{path}: larger than {_SIDECAR_MAX_BYTES} bytes: not a sidecar")
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        data = read_bounded(path, max_bytes=_SIDECAR_MAX_BYTES, what=what,
+                            folder=path.parent if folder is None else folder)
+    except FmcwError as exc:
+        raise CaptureError(f"{exc}; a sidecar is a small JSON file") from None
+    try:
+        return json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise CaptureError(f"{path}: not a readable sidecar JSON: not UTF-8 text (byte {exc.start})") from None
+    except RecursionError:
+        raise CaptureError(f"{path}: not a readable sidecar JSON: nested too deeply") from None
+    except ValueError as exc:  # json.JSONDecodeError: its message names a position, never the content
         raise CaptureError(f"{path}: not a readable sidecar JSON: {exc}") from None
 
 
+def _read_json(path: Path, folder=None):
+    return read_sidecar_json(path, folder=folder)
+
+
 def read_capture_sidecar(path) -> dict:
-    """Read a sidecar written by :func:`write_capture_profile`; :class:`CaptureError` if it is not one."""
+    """Read a sidecar written by :func:`write_capture_profile`, with every field checked.
+
+    The file is read by :func:`read_sidecar_json`; ``format`` and ``version``
+    must be this module's; ``capture`` and ``profile`` must be objects whose
+    fields have the types and ranges :func:`write_capture_profile` writes
+    (``profile.sha256`` is required: 64 lower-case hex digits). Keys a writer
+    added (``extra``) are kept as they are.
+
+    Raises
+    ------
+    CaptureError
+        Naming the sidecar, the field and a short escaped excerpt of its value.
+    """
+    from ..limits import current_limits
+    from ..untrusted import excerpt
+    from .layout import DEVICE_LANES, IQ_ORDERS
+
     path = Path(path)
     doc = _read_json(path)
     if not isinstance(doc, dict) or doc.get("format") != SIDECAR_FORMAT:
-        raise CaptureError(f"{path}: format is {doc.get('format') if isinstance(doc, dict) else None!r}; "
-                           f"expected {SIDECAR_FORMAT!r}")
-    if doc.get("version") != SIDECAR_VERSION:
-        raise CaptureError(f"{path}: sidecar version {doc.get('version')!r} is not supported "
+        got = doc.get("format") if isinstance(doc, dict) else f"a JSON {type(doc).__name__}"
+        raise CaptureError(f"{path}: format is {excerpt(got)}; expected {SIDECAR_FORMAT!r}")
+    if type(doc.get("version")) is not int or doc["version"] != SIDECAR_VERSION:
+        raise CaptureError(f"{path}: sidecar version {excerpt(doc.get('version'))} is not supported "
                            f"(known: {SIDECAR_VERSION})")
     if not isinstance(doc.get("profile"), dict) or not isinstance(doc.get("capture"), dict):
         raise CaptureError(f"{path}: has no 'profile' or 'capture' object")
+    limits = current_limits()
+    for key in ("created_utc", "toolkit_version", "written_by"):
+        _field(doc, key, str, path, max_len=200)
+    cap, prof = doc["capture"], doc["profile"]
+    _field(cap, "format", str, path, allowed=set(_CAPTURE_FORMATS), where="capture.")
+    files = _field(cap, "files", list, path, where="capture.")
+    if files is not None and (len(files) > _MAX_SIDECAR_FILES or any(not _bare_name(f) for f in files)):
+        raise CaptureError(f"{path}: capture.files = {excerpt(files)} is not a list of at most "
+                           f"{_MAX_SIDECAR_FILES} file names beside the sidecar")
+    stream = _field(cap, "stream_bytes", int, path, high=1 << 62, where="capture.")
+    fb = _field(cap, "frame_bytes", int, path, low=1, high=limits.max_frame_bytes, where="capture.",
+                hint="max_frame_bytes, --max-frame-mb")
+    n_frames = _field(cap, "n_frames", int, path, high=limits.max_frames, where="capture.",
+                      hint="max_frames, --max-frames")
+    if stream is not None and fb is not None and n_frames is not None and n_frames * fb > stream:
+        raise CaptureError(f"{path}: capture.n_frames = {n_frames} frames of {fb} bytes do not fit in "
+                           f"capture.stream_bytes = {stream}: the sidecar contradicts itself")
+    name = prof.get("file")
+    if not _bare_name(name):
+        raise CaptureError(f"{path}: profile.file = {excerpt(name)} is not a file name beside the capture")
+    sha = prof.get("sha256")
+    if not isinstance(sha, str) or not _SHA256.fullmatch(sha):
+        raise CaptureError(f"{path}: profile.sha256 = {excerpt(sha)} is not a SHA-256 (64 lower-case hex digits): "
+                           f"the profile copy cannot be checked; if you trust it, give it with --cfg")
+    _field(prof, "source", str, path, max_len=4096, where="profile.")
+    _field(prof, "device", str, path, allowed=set(DEVICE_LANES), where="profile.")
+    _field(prof, "iq_order", str, path, allowed=set(IQ_ORDERS), where="profile.")
     return doc
+
+
+def _bare_name(name) -> bool:
+    return (isinstance(name, str) and 0 < len(name) <= 255 and Path(name).name == name and name not in (".", "..")
+            and "\x00" not in name)
 
 
 def _config_from_text(text, source, device):
@@ -276,8 +358,15 @@ def _config_from_text(text, source, device):
     return RadarConfig.from_text(text, source=source, device=device)
 
 
-def _field(doc, key, kind, side, allowed=None):
-    """``doc[key]`` when it is None or a ``kind`` (and in ``allowed``); else a CaptureError naming the sidecar."""
+def _field(doc, key, kind, side, allowed=None, *, low=0, high=None, max_len=None, where="", hint=None):
+    """``doc[key]`` when it is None or a ``kind`` within its range; else a CaptureError naming the sidecar.
+
+    ``int`` fields are whole numbers in ``[low, high]``, ``str`` fields at most
+    ``max_len`` characters (or one of ``allowed``), ``list`` fields lists of
+    strings. The message quotes a short escaped excerpt of the value.
+    """
+    from ..untrusted import excerpt
+
     v = doc.get(key)
     if v is None:
         return None
@@ -287,45 +376,58 @@ def _field(doc, key, kind, side, allowed=None):
     if ok and allowed is not None:
         ok = v in allowed
     if ok and kind is int:
-        ok = v >= 0
+        ok = v >= low and (high is None or v <= high)
+    if ok and kind is str and max_len is not None:
+        ok = len(v) <= max_len
     if not ok:
-        want = f"one of {sorted(allowed)}" if allowed is not None else {int: "a whole number >= 0", str: "a string",
-                                                                       list: "a list of file names"}[kind]
-        raise CaptureError(f"{side}: {key} = {v!r:.80} is not {want}")
+        if allowed is not None:
+            want = f"one of {sorted(allowed)}"
+        elif kind is int:
+            want = f"a whole number in [{low}, {high if high is not None else 'inf'}]" + (f" ({hint})" if hint else "")
+        elif kind is str:
+            want = "a string" + (f" of at most {max_len} characters" if max_len is not None else "")
+        else:
+            want = "a list of file names"
+        raise CaptureError(f"{side}: {where}{key} = {excerpt(v)} is not {want}")
     return v
 
 
 def _from_sidecar(first: Path):
-    from .layout import DEVICE_LANES, IQ_ORDERS
+    from ..untrusted import read_bounded
 
     side = sidecar_path(first)
-    if not side.is_file():
+    if not os.path.lexists(side):
         return None
     doc = read_capture_sidecar(side)
     prof, cap = doc["profile"], doc["capture"]
-    files = _field(cap, "files", list, side) or []
-    sb = _field(cap, "stream_bytes", int, side)
-    device = _field(prof, "device", str, side, set(DEVICE_LANES))
-    iq_order = _field(prof, "iq_order", str, side, set(IQ_ORDERS))
-    want = _field(prof, "sha256", str, side)
+    files = cap.get("files") or []
     if files and first.name not in files:
-        raise CaptureError(f"{side}: describes {files}, not {first.name}: the sidecar belongs to another capture")
-    name = prof.get("file")
-    if not isinstance(name, str) or Path(name).name != name:
-        raise CaptureError(f"{side}: profile file = {name!r} is not a file name beside the capture")
-    copy = side.with_name(name)
-    try:
-        text = copy.read_text(encoding="utf-8")
-    except FileNotFoundError:
+        raise CaptureError(f"{side}: describes files other than {first.name}: the sidecar belongs to another capture")
+    copy = side.with_name(prof["file"])
+    if not os.path.lexists(copy):
         raise CaptureError(f"{first}: its sidecar {side.name} names the profile {copy.name}, which is missing; "
-                           f"give the profile with --cfg") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CaptureError(f"{copy}: cannot read the capture's profile: {exc}") from None
-    if want and _sha256_text(text) != want:
+                           f"give the profile with --cfg")
+    try:  # as --cfg is read: a regular file, size-capped, never through a link out of the capture's folder
+        data = read_bounded(copy, max_bytes=_profile_bound(), what="capture's profile copy", folder=side.parent)
+    except FmcwError as exc:
+        raise CaptureError(f"{exc}; give the profile with --cfg") from None
+    if hashlib.sha256(data).hexdigest() != prof["sha256"]:
         raise CaptureError(f"{copy}: changed since the capture was written (SHA-256 differs from {side.name}); "
                            f"if it is the right profile, give it with --cfg")
-    cfg = _config_from_text(text, str(copy), device)
-    return CaptureProfile(cfg, f"sidecar {side} (profile {copy.name})", "sidecar", side, device, iq_order, sb)
+    device = prof.get("device")
+    cfg = _config_from_text(data, str(copy), device)
+    fb = cap.get("frame_bytes")
+    if fb is not None and fb != cfg.frame_bytes:
+        raise CaptureError(f"{side}: capture.frame_bytes = {fb} but its profile {copy.name} makes frames of "
+                           f"{cfg.frame_bytes} bytes: the sidecar is not this profile's")
+    return CaptureProfile(cfg, f"sidecar {side} (profile {copy.name})", "sidecar", side, device, prof.get("iq_order"),
+                          cap.get("stream_bytes"))
+
+
+def _profile_bound() -> int:
+    from ..limits import current_limits
+
+    return current_limits().max_profile_bytes
 
 
 def _legacy_text(doc):
@@ -336,7 +438,7 @@ def _legacy_text(doc):
 
 def _from_record_json(first: Path):
     side = first.parent / "record.json"
-    if not side.is_file():
+    if not os.path.lexists(side):
         return None
     doc = _read_json(side)
     if not isinstance(doc, dict) or doc.get("format") != _RECORD_FORMAT:
@@ -352,7 +454,7 @@ def _from_record_json(first: Path):
 
 def _from_scene_json(first: Path):
     side = first.parent.parent / "scene.json"
-    if not side.is_file():
+    if not os.path.lexists(side):
         return None
     doc = _read_json(side)
     if not isinstance(doc, dict) or doc.get("format") != _SCENE_FORMAT:

@@ -24,10 +24,15 @@ run_cli(args, timeout_s=60, memory_bytes=..., stdin=None) -> Completed
     Runs ``python -m fmcw ARGS`` under the limits.
 assert_refused(completed)
     The command exited 2 with a one-line message and no traceback.
+run_cli_cases(cases, per_case_s=30, timeout_s=300) -> list of CliCase
+    Runs many ``fmcw`` command lines in one child under the limits (one
+    import of the toolkit), each bounded by its own alarm, and returns what
+    each did; :func:`assert_case_refused` checks one.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import resource
 import subprocess
@@ -129,3 +134,80 @@ def fuzz_rng(request):
 @pytest.fixture
 def fuzz_cases():
     return int(os.environ.get("FMCW_FUZZ_CASES", FUZZ_CASES))
+
+
+@dataclass(frozen=True)
+class CliCase:
+    """What one command line of :func:`run_cli_cases` did."""
+
+    argv: tuple
+    returncode: int | None  # None: it ran past its alarm
+    stdout: str
+    stderr: str
+    seconds: float
+
+    def describe(self) -> str:
+        return f"fmcw {' '.join(self.argv)}: exit {self.returncode} in {self.seconds:.1f} s\n{self.stderr[-2000:]}"
+
+
+_CASES_CHILD = r"""
+import contextlib, io, json, signal, sys, time
+from fmcw.cli import main
+
+class Overdue(BaseException):
+    pass
+
+def overdue(signum, frame):
+    raise Overdue()
+
+signal.signal(signal.SIGALRM, overdue)
+cases, per_case_s = json.load(sys.stdin)
+for argv in cases:
+    out, err = io.StringIO(), io.StringIO()
+    t0 = time.process_time(), time.perf_counter()
+    signal.alarm(per_case_s)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(argv)
+            except SystemExit as exc:  # argparse
+                code = exc.code if isinstance(exc.code, int) else 2
+        signal.alarm(0)
+    except Overdue:
+        code = None
+    except BaseException as exc:  # a crash that escaped main: reported, not hidden
+        signal.alarm(0)
+        code = 99
+        err.write(f"ESCAPED {type(exc).__name__}: {str(exc)[:300]}")
+    print(json.dumps({"argv": argv, "rc": code, "stdout": out.getvalue()[-4000:], "stderr": err.getvalue()[-4000:],
+                      "seconds": time.perf_counter() - t0[1]}), flush=True)
+"""
+
+
+@pytest.fixture
+def run_cli_cases():
+    def run(cases, per_case_s=30, timeout_s=300, memory_bytes=MEMORY_LIMIT_BYTES, cwd=None, env=None):
+        cases = [[str(a) for a in argv] for argv in cases]
+        done = _run([sys.executable, "-c", _CASES_CHILD], timeout_s, memory_bytes,
+                    json.dumps([cases, int(per_case_s)]).encode(), cwd, env)
+        results = [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
+        assert len(results) == len(cases), done.describe()
+        return [CliCase(tuple(r["argv"]), r["rc"], r["stdout"], r["stderr"], r["seconds"]) for r in results]
+
+    return run
+
+
+def _assert_case_refused(case: CliCase, *, leaks=()):
+    """One command line of :func:`run_cli_cases` exited 2 with one ``fmcw`` line, no traceback, nothing leaked."""
+    assert case.returncode == 2, case.describe()
+    lines = [line for line in case.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("fmcw: error: "), case.describe()
+    assert "Traceback" not in case.stderr and "MemoryError" not in case.stderr, case.describe()
+    assert len(lines[0]) < 1000, case.describe()
+    for secret in leaks:
+        assert secret not in case.stderr and secret not in case.stdout, (secret, case.describe())
+
+
+@pytest.fixture
+def assert_case_refused():
+    return _assert_case_refused
