@@ -469,19 +469,24 @@ def _tlv_end(items, start: int) -> int:
     return items[-1][1] + items[-1][2] if items else start
 
 
-def _precheck_tlvs(buf, start: int, end: int, num_tlvs: int):
-    """Check the TLV headers already received of a packet still arriving; reason or None."""
+def _precheck_tlvs(buf, start: int, end: int, num_tlvs: int, k0: int = 0):
+    """Check the TLV headers already received of a packet still arriving.
+
+    Starts at TLV ``k0`` at byte ``start`` (where an earlier call stopped) and
+    returns ``(reason or None, k, pos)``: the next TLV not yet checked and
+    where it starts, so that a packet arriving in many pieces is walked once.
+    """
     pos = start
     avail = len(buf)
-    for k in range(num_tlvs):
+    for k in range(k0, num_tlvs):
         if pos + _TL.size > avail:
-            return None
+            return None, k, pos
         tlv_type, length = _unpack(_TL, buf, pos, "TLV header")
-        pos += _TL.size
-        if length > end - pos:
-            return f"TLV {k + 1} (type {tlv_type}) length {length} runs past the packet end by {length - (end - pos)} bytes"
-        pos += length
-    return None
+        if length > end - pos - _TL.size:
+            over = length - (end - pos - _TL.size)
+            return f"TLV {k + 1} (type {tlv_type}) length {length} runs past the packet end by {over} bytes", k, pos
+        pos += _TL.size + length
+    return None, num_tlvs, pos
 
 
 def parse_packet(data, cfg=None, *, sdk=None, timestamp_s: float = 0.0,
@@ -734,11 +739,18 @@ class UartParser:
         self.stats = ParserStats()
         self._buf = bytearray()
         self._last_ident = None
+        self._restart_scan()
+
+    def _restart_scan(self) -> None:
+        """Forget how far the packet at the buffer's start was examined (it changed)."""
+        self._scan_from = 1  # next byte to look for a magic word inside the pending packet
+        self._tlv_next = None  # (TLV index, byte) where the pending packet's TLV check goes on
 
     def _drop(self, n: int, reason: str | None = None) -> None:
         if n <= 0:
             return
         del self._buf[:n]
+        self._restart_scan()
         self.stats.bytes_dropped += n
         if reason:
             self.stats.note(reason)
@@ -769,9 +781,7 @@ class UartParser:
                 continue
             hs, fields = checked
             total_len = fields[2]
-            nxt = buf.find(MAGIC_WORD, 1, total_len)
-            while nxt > 0 and not self._next_header_plausible(buf, nxt, fields):
-                nxt = buf.find(MAGIC_WORD, nxt + 1, total_len)
+            nxt = self._next_packet_start(buf, fields, total_len)
             consume = total_len
             if nxt > 0:
                 # a sane header starts inside this packet: this one was cut short;
@@ -791,7 +801,9 @@ class UartParser:
                     self._drop(self._resync_point(total_len), f"corrupt packet of frame {fields[4]}: {items}")
                     continue
             else:
-                early = _precheck_tlvs(buf, hs.size, total_len, fields[7])
+                k0, pos0 = self._tlv_next or (0, hs.size)
+                early, k, pos = _precheck_tlvs(buf, pos0, total_len, fields[7], k0)
+                self._tlv_next = (k, pos)
                 if early is not None:
                     self.stats.packets_corrupt += 1
                     self._drop(self._resync_point(total_len), f"corrupt packet of frame {fields[4]}: {early}")
@@ -805,10 +817,30 @@ class UartParser:
                 self._drop(self._resync_point(consume), f"corrupt packet of frame {fields[4]}: {exc}")
                 continue
             del buf[:consume]
+            self._restart_scan()
             frame.packet_bytes = consume
             self._last_ident = (fields[1], fields[3])
             self.stats.count_frame(frame)
             frames.append(frame)
+
+    def _next_packet_start(self, buf, fields, total_len: int) -> int:
+        """Where a plausible header starts inside the pending packet, or -1; each byte is looked at once.
+
+        The scan resumes where the last call stopped (``_scan_from``): at the
+        first magic word whose header had not fully arrived, or just before
+        the end of what had arrived, so that a long packet arriving in many
+        chunks costs work linear in its bytes, not quadratic.
+        """
+        nxt = buf.find(MAGIC_WORD, self._scan_from, total_len)
+        while nxt > 0:
+            if len(buf) < nxt + _HEADER.size:  # its header has not arrived: look again from here next time
+                self._scan_from = nxt
+                return -1
+            if self._next_header_plausible(buf, nxt, fields):
+                return nxt
+            nxt = buf.find(MAGIC_WORD, nxt + 1, total_len)
+        self._scan_from = max(1, min(len(buf), total_len) - (len(MAGIC_WORD) - 1))
+        return -1
 
     def _resync_point(self, limit: int) -> int:
         """Bytes to drop: up to the next magic word after the start, at most ``limit`` if none."""
@@ -838,6 +870,7 @@ class UartParser:
             self.stats.note(f"{len(self._buf)} bytes of an incomplete packet at the end of the stream")
             self.stats.bytes_dropped += len(self._buf)
             self._buf.clear()
+            self._restart_scan()
 
     @property
     def pending_bytes(self) -> int:

@@ -371,3 +371,35 @@ def test_non_finite_points_give_unknown_bins_not_warnings():
         f = parse_packet(build_packet(1, pc), RadarConfig.default())
     np.testing.assert_array_equal(f.cloud.range_bin, [-1, -1])
     assert f.cloud.doppler_bin[0] == -1
+
+
+def _longest_header_then_magic_words(n_bytes: int) -> bytes:
+    """One plausible header announcing the largest packet, then only magic words (issue 22)."""
+    from hw.uart import DEFAULT_MAX_PACKET_BYTES, MAGIC_WORD
+
+    pkt = bytearray(build_packet(1, None))
+    struct.pack_into("<I", pkt, 12, DEFAULT_MAX_PACKET_BYTES)  # totalPacketLen
+    head = bytes(pkt[:40])
+    return head + MAGIC_WORD * ((n_bytes - len(head)) // len(MAGIC_WORD))
+
+
+def _feed_cpu_s(data: bytes, chunk: int = 64 * 1024) -> float:
+    """Least CPU time of three runs of the stream parser over ``data`` in ``board parse``'s chunks."""
+    best = float("inf")
+    for _ in range(3):
+        parser = UartParser(clock=None)
+        decoded = 0
+        t0 = time.process_time()
+        for i in range(0, len(data), chunk):
+            decoded += sum(f.packet_bytes for f in parser.feed(data[i:i + chunk]))
+        best = min(best, time.process_time() - t0)
+        assert decoded + parser.stats.bytes_dropped + parser.pending_bytes == len(data)  # every byte accounted for
+    return best
+
+
+def test_a_long_pending_packet_is_scanned_once_not_on_every_chunk():
+    # The pending packet used to be rescanned for magic words on every 64 KiB chunk: 4x the bytes cost ~16x
+    # the CPU (1 MiB 3 s, 4 MiB 33 s). Resuming the scan makes the work linear: 4x the bytes, ~4x the CPU.
+    small = _feed_cpu_s(_longest_header_then_magic_words(1 << 20))
+    large = _feed_cpu_s(_longest_header_then_magic_words(4 << 20))
+    assert large / max(small, 1e-3) < 8.0, (small, large)
