@@ -324,6 +324,15 @@ class CheckedNpz:
         check_limit("max_array_bytes", n_bytes, what=f"{self.path}: member {name!r} of shape {shape}")
         return tuple(int(d) for d in shape), dtype
 
+    def member_bytes(self, name) -> int:
+        """Uncompressed bytes the zip directory declares for member ``name`` (header included)."""
+        return int(self._infos[name].file_size)
+
+    def array_bytes(self, name) -> int:
+        """Bytes of the array that member ``name``'s ``.npy`` header declares."""
+        shape, dtype = self.headers[name]
+        return math.prod(shape) * int(dtype.itemsize)
+
     def read(self, name) -> np.ndarray:
         """Read member ``name`` (its header already checked)."""
         if name not in self._infos:
@@ -418,11 +427,15 @@ def read_provenance(path_or_npz, *, prefix: str = "") -> dict | None:
 
 
 def _provenance_of(npz, prefix):
-    from .provenance import NPZ_KEY, decode_provenance
+    from .provenance import MAX_PROVENANCE_BYTES, NPZ_KEY, decode_provenance
 
     key = f"{prefix}{NPZ_KEY}"
     if key not in npz:
         return None
+    declared = max(npz.member_bytes(key), npz.array_bytes(key))
+    if declared > MAX_PROVENANCE_BYTES + 4096:  # checked before inflating: the member may expand to gigabytes
+        raise npz.error(f"{npz.path}: member {key!r} declares {declared} bytes, more than a provenance record "
+                        f"holds ({MAX_PROVENANCE_BYTES})")
     try:
         return decode_provenance(npz.read(key), what=f"{npz.path}: member {key!r}")
     except FmcwError as exc:

@@ -77,6 +77,7 @@ __all__ = [
     "source_record",
     "encode_provenance",
     "decode_provenance",
+    "check_provenance",
     "pose_summary",
     "compare_provenance",
     "describe_value",
@@ -93,6 +94,8 @@ MOUNT_POSITION_TOL_M = 0.01
 MOUNT_ANGLE_TOL_DEG = 0.5
 #: Largest provenance text accepted (a profile is at most 1 MiB).
 MAX_PROVENANCE_BYTES = 4 << 20
+#: Characters of a value :func:`describe_value` writes into a message.
+_MAX_DESCRIBED_CHARS = 120
 
 
 def _version() -> str:
@@ -259,6 +262,112 @@ def decode_provenance(array, *, what: str = "provenance") -> dict:
         raise CaptureError(f"{what}: not valid UTF-8 JSON ({str(exc)[:120]})") from None
     if not isinstance(record, dict) or record.get("format") != FORMAT:
         raise CaptureError(f"{what}: not a point-file provenance record (format != {FORMAT!r})")
+    check_provenance(record, what=what)
+    return record
+
+
+# ------------------------------------------------------------------ schema
+# Every field is optional (older files lack some; None means not known), but one that is there has its type.
+_BOOL, _NUM, _STR, _INT = "bool", "number", "str", "int"
+_CHAIN_FIELDS = {
+    "on_chip": _BOOL, "peak_grouping": _BOOL, "peak_grouping_range": _BOOL, "peak_grouping_doppler": _BOOL,
+    "clutter_removal": _BOOL, "extended_velocity": _BOOL, "detection": _STR, "multi_obj_threshold": _NUM,
+    "range_bias_m": _NUM, "cfar_fov_range_m": (_NUM, 2), "cfar_fov_velocity_mps": (_NUM, 2),
+    "aoa_fov_deg": (_NUM, 4), "cfar": "cfar",
+}
+_CFAR_FIELDS = {"mode": _STR, "guard_cells": _INT, "window_cells": _INT, "threshold": _NUM, "threshold_db": _NUM,
+                "domain": _STR, "cyclic": _BOOL}
+_MOUNTING_FIELDS = {"position_m": (_NUM, 3), "yaw_deg": _NUM, "pitch_deg": _NUM, "roll_deg": _NUM, "axes": _STR}
+#: Longest string a provenance field may hold (the profile text is bounded by the record's size).
+_MAX_FIELD_CHARS = 4096
+#: Most entries of ``power_fields``.
+_MAX_POWER_FIELDS = 32
+
+
+def _bad(what, key, value, want):
+    from .untrusted import excerpt
+
+    return CaptureError(f"{what}: provenance {key} = {excerpt(value)} is not {want}")
+
+
+def _check_value(what, key, value, kind):
+    if value is None:
+        return
+    if kind == _BOOL:
+        if not isinstance(value, bool):
+            raise _bad(what, key, value, "true, false or null")
+    elif kind in (_NUM, _INT):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                or (kind == _INT and (not isinstance(value, int) or value < 0)):
+            raise _bad(what, key, value, "a finite number" if kind == _NUM else "a whole number >= 0")
+    elif kind == _STR:
+        if not isinstance(value, str) or len(value) > _MAX_FIELD_CHARS:
+            raise _bad(what, key, value, f"a string of at most {_MAX_FIELD_CHARS} characters")
+    elif isinstance(kind, tuple):
+        item, n = kind
+        if not isinstance(value, list) or len(value) != n:
+            raise _bad(what, key, value, f"a list of {n} numbers")
+        for k, v in enumerate(value):
+            if v is None:
+                raise _bad(what, f"{key}[{k}]", v, "a finite number")
+            _check_value(what, f"{key}[{k}]", v, item)
+    elif kind == "cfar":
+        if not isinstance(value, dict) or not set(value) <= {"range", "doppler"}:
+            raise _bad(what, key, value, "an object with 'range' and 'doppler' settings")
+        for direction, settings in value.items():
+            _check_object(what, f"{key}.{direction}", settings, _CFAR_FIELDS)
+
+
+def _check_object(what, key, value, fields):
+    if value is None:
+        return
+    if not isinstance(value, dict):
+        raise _bad(what, key, value, "an object")
+    for name, kind in fields.items():
+        _check_value(what, f"{key}.{name}", value.get(name), kind)
+
+
+def check_provenance(record, *, what: str = "provenance") -> dict:
+    """Refuse a record whose fields do not have the types and lengths this module writes.
+
+    Every field may be missing or null (not known); one that is there must be
+    what :func:`chain_provenance` / :func:`onchip_provenance` write: ``chain``
+    an object of booleans, numbers and strings, ``aoa_fov_deg`` 4 numbers and
+    the field-of-view pairs 2, ``mounting.position_m`` 3 finite numbers and
+    the angles finite numbers, ``power_fields`` a list of names, ``version``
+    :data:`VERSION`. Keys it does not know are kept.
+
+    Raises
+    ------
+    CaptureError
+        Naming the field and a short escaped excerpt of its value.
+    """
+    from .untrusted import excerpt
+
+    if not isinstance(record, dict) or record.get("format") != FORMAT:
+        raise CaptureError(f"{what}: not a point-file provenance record (format != {FORMAT!r})")
+    version = record.get("version")
+    if version is not None and (type(version) is not int or version != VERSION):
+        raise CaptureError(f"{what}: provenance version {excerpt(version)} is not supported (known: {VERSION})")
+    for key in ("producer", "board", "toolkit_version"):
+        _check_value(what, key, record.get(key), _STR)
+    _check_object(what, "source", record.get("source"), {"path": _STR})
+    size = (record.get("source") or {}).get("size_bytes")
+    _check_value(what, "source.size_bytes", size, _INT)
+    prof = record.get("profile")
+    if prof is not None:
+        if not isinstance(prof, dict) or not isinstance(prof.get("text"), str):
+            raise _bad(what, "profile", prof, "an object with the profile's 'text'")
+        _check_value(what, "profile.source", prof.get("source"), _STR)
+    _check_object(what, "chain", record.get("chain"), _CHAIN_FIELDS)
+    _check_object(what, "mounting", record.get("mounting"), _MOUNTING_FIELDS)
+    axes = (record.get("mounting") or {}).get("axes")
+    if axes not in (None, "board", "world"):
+        raise _bad(what, "mounting.axes", axes, "'board' or 'world'")
+    power = record.get("power_fields")
+    if power is not None and (not isinstance(power, list) or len(power) > _MAX_POWER_FIELDS
+                              or not all(isinstance(f, str) and len(f) <= 64 for f in power)):
+        raise _bad(what, "power_fields", power, f"a list of at most {_MAX_POWER_FIELDS} field names")
     return record
 
 
@@ -290,12 +399,13 @@ def describe_value(key: str, value) -> str:
     if key.startswith("mounting") and isinstance(value, dict):
         if value.get("axes") == "board":
             return "none (board frame)"
-        pos = ",".join(f"{float(v):g}" for v in value.get("position_m", ()))
+        pos = ",".join(f"{float(v):g}" for v in list(value.get("position_m", ()))[:3])
         return (f"position {pos} m, yaw {float(value.get('yaw_deg', 0)):g}°, pitch "
                 f"{float(value.get('pitch_deg', 0)):g}°, roll {float(value.get('roll_deg', 0)):g}°")
     if isinstance(value, bool):
         return "on" if value else "off"
-    return json.dumps(value) if isinstance(value, (dict, list)) else str(value)
+    text = json.dumps(value) if isinstance(value, (dict, list)) else str(value)
+    return text if len(text) <= _MAX_DESCRIBED_CHARS else text[:_MAX_DESCRIBED_CHARS] + "..."
 
 
 def _mount_equal(a, b) -> bool:
