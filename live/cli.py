@@ -26,7 +26,9 @@ new frame's features are computed once, and a gap in the stream starts a new
 window, as in training.
 
 The page is served on ``--host``/``--port`` (loopback by default: serving on
-another address is an explicit choice). Ctrl-C stops cleanly: the source is
+another address is an explicit choice). It answers only its own ``Host`` and
+``Origin``, and its stream only with the run's token, which the printed URL
+carries; ``--allow-origin`` adds an origin deliberately (:mod:`live.web`). Ctrl-C stops cleanly: the source is
 stopped (boards get ``sensorStop``), recordings are closed complete.
 """
 
@@ -58,6 +60,9 @@ def register(sub) -> None:
     p.add_argument("--loop", action="store_true", help="replay from the start again at the end")
     p.add_argument("--host", default="127.0.0.1", help="address of the page (default 127.0.0.1, loopback)")
     p.add_argument("--port", type=int, default=8765, help="port of the page (0: any free port; default 8765)")
+    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                   help="also accept this origin (http://host:port) and its host:port as Host, e.g. the machine's "
+                        "address when serving on 0.0.0.0 (repeatable; the page's own is always accepted)")
     p.add_argument("--no-web", action="store_true", help="do not serve the page")
     p.add_argument("--duration-s", type=float, default=None, help="stop by itself after this long")
     p.add_argument("--record", default=None, metavar="DIR", help="record inputs, skeletons and metrics into DIR")
@@ -215,15 +220,18 @@ def _handler(args) -> int:
     session = LiveSession(source, model, predict, tolerance_s=args.tolerance_s, queue_frames=args.queue_frames,
                           power_field=power_field, recorder=recorder)
     if not args.no_web:
-        server = LiveServer(args.host, args.port, setup=page_setup(source), metrics=session.metrics).start()
+        server = LiveServer(args.host, args.port, setup=page_setup(source), metrics=session.metrics,
+                            allow_origins=args.allow_origin).start()
 
         def on_output(sk):
             counter[0] += 1
             server.publish(_message(session, sk, counter[0] % 4 == 1))
 
         session.on_output = on_output
-        log(f"live: serving {server.url}" + ("" if args.host in ("127.0.0.1", "localhost", "::1")
-                                              else f" (on {args.host}: reachable from other machines)"))
+        # printed even with --quiet: the URL carries the run's token, without which the page shows nothing
+        print(f"live: serving {server.url}" + ("" if args.host in ("127.0.0.1", "localhost", "::1")
+                                                else f" (on {args.host}: reachable from other machines)"),
+              file=sys.stderr, flush=True)
     stop = threading.Event()
     try:
         session.start()

@@ -96,7 +96,9 @@ function draw() {
 }
 
 function connect() {
-  const ws = new WebSocket(`ws://${location.host}/ws`);
+  // the run's token came in the page's URL (fmcw live prints it); the WebSocket needs it
+  const token = new URLSearchParams(location.search).get("token") || "";
+  const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}`);
   ws.onopen = () => { document.getElementById("status").textContent = "(connected)"; };
   ws.onclose = () => { document.getElementById("status").textContent = "(disconnected)"; setTimeout(connect, 1000); };
   ws.onmessage = (ev) => {

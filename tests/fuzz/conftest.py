@@ -24,6 +24,9 @@ run_cli(args, timeout_s=60, memory_bytes=..., stdin=None) -> Completed
     Runs ``python -m fmcw ARGS`` under the limits.
 assert_refused(completed)
     The command exited 2 with a one-line message and no traceback.
+spawn_python(code) -> subprocess.Popen
+    Starts ``code`` in a child interpreter under the limits without waiting
+    (stdin, stdout and stderr are pipes); the child is killed at teardown.
 run_cli_cases(cases, per_case_s=30, timeout_s=300) -> list of CliCase
     Runs many ``fmcw`` command lines in one child under the limits (one
     import of the toolkit), each bounded by its own alarm, and returns what
@@ -211,3 +214,22 @@ def _assert_case_refused(case: CliCase, *, leaks=()):
 @pytest.fixture
 def assert_case_refused():
     return _assert_case_refused
+
+
+@pytest.fixture
+def spawn_python():
+    children = []
+
+    def spawn(code, memory_bytes=MEMORY_LIMIT_BYTES, env=None):
+        child_env = dict(os.environ if env is None else env)
+        child_env.setdefault("MPLBACKEND", "Agg")
+        proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, preexec_fn=_limit(memory_bytes), env=child_env)
+        children.append(proc)
+        return proc
+
+    yield spawn
+    for proc in children:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(10)
