@@ -135,26 +135,93 @@ class Recorder:
             self._write_header(metrics or {})
 
 
+#: Largest ``live.json`` read back (the header and the final metrics: a few KB).
+MAX_HEADER_BYTES = 4 << 20
+_MOUNTING_KEYS = ("position_m", "yaw_deg", "pitch_deg", "roll_deg")
+
+
+def _read_header(p: Path) -> dict:
+    """``live.json``, read as untrusted input: a small regular file of the right format, with checked fields."""
+    from fmcw.errors import FmcwError
+    from fmcw.untrusted import excerpt, read_bounded
+
+    path = p / "live.json"
+    try:
+        doc = json.loads(read_bounded(path, max_bytes=MAX_HEADER_BYTES, what="live recording header",
+                                      folder=p).decode("utf-8"))
+    except FmcwError as exc:
+        raise CaptureError(str(exc)) from None
+    except UnicodeDecodeError:
+        raise CaptureError(f"{path}: not UTF-8 text") from None
+    except RecursionError:
+        raise CaptureError(f"{path}: not readable as JSON (nested too deeply)") from None
+    except ValueError as exc:
+        raise CaptureError(f"{path}: not readable as JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise CaptureError(f"{path}: not a live recording (format != {FORMAT!r})")
+    if type(doc.get("version")) is not int or doc["version"] != 1:
+        raise CaptureError(f"{path}: version {excerpt(doc.get('version'))} is not supported (known: 1)")
+    for key in ("raw", "world"):
+        if not isinstance(doc.get(key), bool):
+            raise CaptureError(f"{path}: {key} = {excerpt(doc.get(key))} is not true or false")
+    mounts = doc.get("mountings")
+    if not isinstance(mounts, dict) or set(mounts) != {"R-1", "R-2"}:
+        raise CaptureError(f"{path}: mountings = {excerpt(mounts)} is not an object of R-1's and R-2's")
+    for r, m in mounts.items():
+        if not isinstance(m, dict) or not set(m) <= set(_MOUNTING_KEYS):
+            raise CaptureError(f"{path}: mountings.{r} = {excerpt(m)} is not a mounting ({', '.join(_MOUNTING_KEYS)})")
+        pos = m.get("position_m", [0.0, 0.0, 0.0])
+        nums = (pos if isinstance(pos, list) and len(pos) == 3 else [None]) + [m.get(k, 0.0) for k in _MOUNTING_KEYS[1:]]
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in nums):
+            raise CaptureError(f"{path}: mountings.{r} = {excerpt(m)} is not a mounting (3 finite coordinates in m, "
+                               "finite angles in degrees)")
+    return doc
+
+
+def _read_frame_stamps(path: Path):
+    """``(frame_index int64, timestamp_s float64)`` of a raw recording's ``frames.npz``, through the checked reader."""
+    from fmcw.limits import check_limit
+    from fmcw.pointcloud import CheckedNpz
+
+    with CheckedNpz(path, what="frame list") as npz:
+        for key, kinds in (("frame_index", "iu"), ("timestamp_s", "fiu")):
+            if key not in npz:
+                raise CaptureError(f"{path}: no {key!r} array (a frame list has frame_index and timestamp_s)")
+            shape, dtype = npz.headers[key]
+            if len(shape) != 1 or dtype.kind not in kinds:
+                raise CaptureError(f"{path}: {key!r} must be a 1-D {'integer' if kinds == 'iu' else 'numeric'} "
+                                   f"array, got shape {shape} dtype {dtype}")
+        n = npz.headers["frame_index"][0][0]
+        if npz.headers["timestamp_s"][0][0] != n:
+            raise CaptureError(f"{path}: {n} frame indices but {npz.headers['timestamp_s'][0][0]} timestamps")
+        check_limit("max_frames", n, what=f"{path}: frame list")
+        return npz.read("frame_index").astype(np.int64), npz.read("timestamp_s").astype(np.float64)
+
+
 def open_recording(path) -> dict:
-    """Read a :class:`Recorder` folder: ``{"cfg", "raw", "world", "mountings", "streams"}`` for :class:`live.sources.ReplaySource`."""
+    """Read a :class:`Recorder` folder: ``{"cfg", "raw", "world", "mountings", "streams"}`` for :class:`live.sources.ReplaySource`.
+
+    Everything is read as untrusted input: ``live.json`` size-capped with its
+    fields checked, ``frames.npz`` and the point chunks through
+    :class:`fmcw.pointcloud.CheckedNpz`, ``profile.cfg`` as ``--cfg`` is.
+
+    Raises
+    ------
+    CaptureError
+    """
     from fmcw.config import RadarConfig
 
     p = Path(path)
-    try:
-        doc = json.loads((p / "live.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise CaptureError(f"{p / 'live.json'}: not readable as JSON ({exc})") from exc
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise CaptureError(f"{p / 'live.json'}: not a live recording (format != {FORMAT!r})")
+    doc = _read_header(p)
     cfg = None
     if (p / "profile.cfg").is_file():
         cfg = RadarConfig.from_file(p / "profile.cfg")
     try:
         mountings = {r: Mounting(**m) for r, m in doc["mountings"].items()}
-    except (KeyError, TypeError, AttributeError) as exc:
-        raise CaptureError(f"{p / 'live.json'}: bad mountings ({exc})") from exc
+    except (KeyError, TypeError, AttributeError, ValueError) as exc:
+        raise CaptureError(f"{p / 'live.json'}: bad mountings ({exc})") from None
     streams = {}
-    raw = bool(doc.get("raw"))
+    raw = doc["raw"]
     for r in ("R-1", "R-2"):
         if raw:
             from fmcw.capture import open_capture
@@ -162,8 +229,7 @@ def open_recording(path) -> dict:
             if cfg is None:
                 raise CaptureError(f"{p}: a raw recording needs profile.cfg")
             cap = open_capture(p / r / "adc_data.bin", cfg)
-            with np.load(p / r / "frames.npz", allow_pickle=False) as z:
-                idx, ts = z["frame_index"], z["timestamp_s"]
+            idx, ts = _read_frame_stamps(p / r / "frames.npz")
             n = min(len(cap), idx.size)
             streams[r] = [("adc", k, float(ts[k]), cap) for k in range(n)]
         else:
@@ -171,4 +237,4 @@ def open_recording(path) -> dict:
 
             clouds = [c for f in sorted((p / r).glob("points_*.npz")) for c in load_npz(f)]
             streams[r] = [("cloud", int(c.frame), float(c.timestamp_s), c) for c in clouds]
-    return {"cfg": cfg, "raw": raw, "world": bool(doc.get("world")), "mountings": mountings, "streams": streams}
+    return {"cfg": cfg, "raw": raw, "world": doc["world"], "mountings": mountings, "streams": streams}

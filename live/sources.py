@@ -83,22 +83,36 @@ class Pacer:
 
     The first call fixes the origin; ``wait(t)`` returns when the wall clock
     reaches ``origin + (t - t0) / speed``, or at once when ``stop`` is set.
+    With ``max_step_s`` a gap between two frames' stamps counts as at most
+    that long (a recording's own frame period bounds the wait: a stamp 10⁹ s
+    on does not hang the replay); stamps going back count as no gap.
     """
 
-    def __init__(self, speed: float, stop: threading.Event):
+    def __init__(self, speed: float, stop: threading.Event, *, max_step_s: float | None = None):
         speed = float(speed)
         if not np.isfinite(speed) or speed <= 0:
             raise ParameterError(f"speed = {speed!r} is outside the allowed range (0, inf)")
+        if max_step_s is not None and not (np.isfinite(max_step_s) and max_step_s > 0):
+            raise ParameterError(f"max_step_s = {max_step_s!r} is outside the allowed range (0, inf)")
         self.speed = speed
         self.stop = stop
+        self.max_step_s = None if max_step_s is None else float(max_step_s)
         self._t0 = None
         self._w0 = 0.0
+        self._last_t = None
+        self._play_s = 0.0  # recorded time played so far, gaps bounded
 
     def wait(self, t_s: float) -> bool:
         """Wait for the send time of a frame stamped ``t_s``; False once stopped."""
+        t_s = float(t_s)
         if self._t0 is None:
-            self._t0, self._w0 = float(t_s), time.monotonic()
-        due = self._w0 + (float(t_s) - self._t0) / self.speed
+            self._t0, self._w0, self._last_t = t_s, time.monotonic(), t_s
+        step = max(0.0, t_s - self._last_t)
+        if self.max_step_s is not None:
+            step = min(step, self.max_step_s)
+        self._play_s += step
+        self._last_t = max(self._last_t, t_s)
+        due = self._w0 + self._play_s / self.speed
         delay = due - time.monotonic()
         if delay > 0:
             return not self.stop.wait(delay)
@@ -510,6 +524,18 @@ def emulated_boards(cfg, *, seed: int = 0) -> Pair:
 # --------------------------------------------------------------------------- replay
 
 
+def _frame_starts(side: dict, path) -> np.ndarray:
+    """``frames.frame_start_s`` of a ``fmcw simulate`` sidecar: a list of numbers (empty when absent)."""
+    frames = side.get("frames", {})
+    starts = frames.get("frame_start_s", []) if isinstance(frames, dict) else None
+    if not isinstance(starts, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                               for v in starts):
+        from fmcw.untrusted import excerpt
+
+        raise CaptureError(f"{path}: frames.frame_start_s = {excerpt(starts)} is not a list of numbers")
+    return np.asarray(starts, np.float64)
+
+
 class ReplaySource(Source):
     """Recorded frames at their recorded rate times ``speed``.
 
@@ -551,7 +577,7 @@ class ReplaySource(Source):
                         if cfg is None else load_config(cfg))
             self.mountings = self._sidecar_mountings(side)
             self.raw = True
-            starts = np.asarray(side.get("frames", {}).get("frame_start_s", []), np.float64)
+            starts = _frame_starts(side, p / "scene.json")
             for radar in ("R-1", "R-2"):
                 caps = [f for f in sorted((p / radar).glob("adc_data*")) if f.suffix in (".bin", ".pkt", ".pcap")]
                 if not caps:
@@ -585,7 +611,27 @@ class ReplaySource(Source):
         for radar in ("R-1", "R-2"):
             if not self._streams.get(radar):
                 raise CaptureError(f"{p}: no frames of {radar} to replay")
+        self.frame_period_s = self._check_stamps(p)
         self.stats = {"frames_sent": 0, **{f"frames_{r}": len(s) for r, s in self._streams.items()}}
+
+    #: A gap between two replayed frames waits at most this many frame periods (a lost frame or two still shows).
+    MAX_GAP_PERIODS = 2.0
+
+    def _check_stamps(self, p) -> float:
+        """Refuse non-finite timestamps; the recording's frame period (the profile's, else the median step)."""
+        steps = []
+        for radar, stream in self._streams.items():
+            ts = np.array([e[2] for e in stream], np.float64)
+            bad = int((~np.isfinite(ts)).sum())
+            if bad:
+                raise CaptureError(f"{p}: {bad} of {radar}'s {ts.size} frame timestamps are not finite (NaN or "
+                                   "infinite): the recording is damaged; nothing to pace the replay by")
+            d = np.diff(ts)
+            steps.append(d[d > 0])
+        if self.cfg is not None and np.isfinite(self.cfg.frame_period_s) and self.cfg.frame_period_s > 0:
+            return float(self.cfg.frame_period_s)
+        d = np.concatenate(steps)
+        return float(np.median(d)) if d.size else 0.05
 
     def _sidecar_mountings(self, side) -> dict:
         out = dict(self.mountings)
@@ -624,11 +670,11 @@ class ReplaySource(Source):
         return stream, axes == "world"
 
     def _run(self, emit):
-        pacer = Pacer(self.speed, self._stop)
+        pacer = Pacer(self.speed, self._stop, max_step_s=self.MAX_GAP_PERIODS * self.frame_period_s)
         merged = sorted(((t, radar, kind, k, obj) for radar, s in self._streams.items() for kind, k, t, obj in s),
                         key=lambda e: e[0])
         t_first, t_last = merged[0][0], merged[-1][0]
-        span = (t_last - t_first) + (float(self.cfg.frame_period_s) if self.cfg is not None else 0.05)
+        span = (t_last - t_first) + self.frame_period_s
         lap = 0
         while True:
             shift = lap * span

@@ -129,7 +129,7 @@ def capture_start_utc(first) -> str | None:
     the start, to the second) and in ``scene.json`` one folder up
     (``fmcw simulate``: ``frames.start_utc``).
     """
-    from ..capture.profile import read_sidecar_json, sidecar_path
+    from ..capture.profile import _LISTING_MAX_BYTES, read_sidecar_json, sidecar_path
 
     first = Path(first)
 
@@ -137,7 +137,7 @@ def capture_start_utc(first) -> str | None:
         if not os.path.lexists(p):
             return None
         try:
-            doc = read_sidecar_json(p)
+            doc = read_sidecar_json(p, max_bytes=_LISTING_MAX_BYTES)
         except FmcwError:
             return None
         return doc if isinstance(doc, dict) else None

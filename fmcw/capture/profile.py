@@ -90,6 +90,8 @@ _RECORD_FORMAT = "fmcw-record-sidecar"  # hw.dca1000.record's record.json
 _SCENE_FORMAT = "fmcw-simulate-sidecar"  # fmcw.simulate.sidecar's scene.json
 #: Largest sidecar JSON read (one is a few KB; ``scene.json`` holds a profile and a scene).
 _SIDECAR_MAX_BYTES = 1 << 20
+#: Largest ``scene.json`` (``fmcw simulate``) or ``record.json`` read: they list every frame's start time.
+_LISTING_MAX_BYTES = 32 << 20
 _SNIFF_BYTES = 4096
 _CLI_WORDS = re.compile(
     r"^[ \t]*(sensorStop|sensorStart|flushCfg|dfeDataOutputMode|channelCfg|adcCfg|adcbufCfg|profileCfg|chirpCfg|"
@@ -255,11 +257,12 @@ _MAX_SIDECAR_FILES = 4096
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
-def read_sidecar_json(path, *, folder=None, what="capture sidecar"):
+def read_sidecar_json(path, *, folder=None, what="capture sidecar", max_bytes=None):
     """The JSON value of a sidecar file, read the way a profile is: never hanging, never large.
 
     A regular file only (a FIFO or a device is refused without blocking), at
-    most :data:`_SIDECAR_MAX_BYTES`, and never through a symbolic link that
+    most ``max_bytes`` (default :data:`_SIDECAR_MAX_BYTES`; ``scene.json`` and
+    ``record.json``, which list every frame, :data:`_LISTING_MAX_BYTES`), and never through a symbolic link that
     leads out of ``folder`` (default: the sidecar's own folder). A message
     never quotes the file's content.
 
@@ -271,7 +274,7 @@ def read_sidecar_json(path, *, folder=None, what="capture sidecar"):
 
     path = Path(path)
     try:
-        data = read_bounded(path, max_bytes=_SIDECAR_MAX_BYTES, what=what,
+        data = read_bounded(path, max_bytes=_SIDECAR_MAX_BYTES if max_bytes is None else max_bytes, what=what,
                             folder=path.parent if folder is None else folder)
     except FmcwError as exc:
         raise CaptureError(f"{exc}; a sidecar is a small JSON file") from None
@@ -285,8 +288,8 @@ def read_sidecar_json(path, *, folder=None, what="capture sidecar"):
         raise CaptureError(f"{path}: not a readable sidecar JSON: {exc}") from None
 
 
-def _read_json(path: Path, folder=None):
-    return read_sidecar_json(path, folder=folder)
+def _read_json(path: Path, max_bytes=None):
+    return read_sidecar_json(path, max_bytes=max_bytes)
 
 
 def read_capture_sidecar(path) -> dict:
@@ -440,7 +443,7 @@ def _from_record_json(first: Path):
     side = first.parent / "record.json"
     if not os.path.lexists(side):
         return None
-    doc = _read_json(side)
+    doc = _read_json(side, _LISTING_MAX_BYTES)
     if not isinstance(doc, dict) or doc.get("format") != _RECORD_FORMAT:
         return None
     cap = doc.get("capture")
@@ -456,7 +459,7 @@ def _from_scene_json(first: Path):
     side = first.parent.parent / "scene.json"
     if not os.path.lexists(side):
         return None
-    doc = _read_json(side)
+    doc = _read_json(side, _LISTING_MAX_BYTES)
     if not isinstance(doc, dict) or doc.get("format") != _SCENE_FORMAT:
         return None
     rel = f"{first.parent.name}/{first.name}"

@@ -161,13 +161,13 @@ def read_sidecar(path) -> dict:
     FmcwError
         When the file is not JSON or not a sidecar of a known version.
     """
+    from ..capture.profile import _LISTING_MAX_BYTES, read_sidecar_json
+    from ..untrusted import excerpt
+
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise FmcwError(f"{path}: not a readable sidecar JSON: {exc}") from None
+    doc = read_sidecar_json(path, what="simulation sidecar", max_bytes=_LISTING_MAX_BYTES)  # a small regular file, no link out of its folder
     if not isinstance(doc, dict) or doc.get("format") != SIDECAR_FORMAT:
-        raise FmcwError(f"{path}: format is {doc.get('format') if isinstance(doc, dict) else None!r}; "
+        raise FmcwError(f"{path}: format is {excerpt(doc.get('format')) if isinstance(doc, dict) else None}; "
                         f"expected {SIDECAR_FORMAT!r}")
     if doc.get("version") != SIDECAR_VERSION:
         raise FmcwError(f"{path}: sidecar version {doc.get('version')!r} is not supported (known: {SIDECAR_VERSION})")
