@@ -7,7 +7,12 @@
   sidecar or the profile given, refusing otherwise), splits it into tasks of
   ``frames_per_task`` frames (default: about one second, ``round(1 /
   frame_period_s)``) and leaves out the tasks whose partition is already in
-  the output folder. A capture that cannot be read is reported, not planned.
+  the output folder, after checking each of those
+  (:func:`fmcw.archive.parquet.partition_problem`; a bad one is removed and
+  recomputed). A capture that cannot be read, for whatever reason, is
+  reported, not planned; it never stops the others.
+- :func:`archive_lock` holds ``OUT/.fmcw-archive.lock`` for a run, so that a
+  second run into the same folder refuses at once instead of racing it.
 - :func:`run_archive` runs the tasks (:func:`fmcw.archive.tasks.run_task`)
   serially or on Dask (``dask.distributed``: a :class:`LocalCluster` of
   ``workers`` single-threaded processes, or the scheduler at ``scheduler``),
@@ -17,10 +22,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import re
+import stat
 import sys
 import time
 import uuid
@@ -28,10 +35,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import CaptureError, FmcwError, ParameterError
-from .parquet import TMP_PREFIX
+from .parquet import TMP_NAME, partition_problem
 from .tasks import ArchiveTask, build_chain, capture_metadata, run_task
 
-__all__ = ["ENGINES", "ArchiveResult", "find_captures", "plan_archive", "run_archive", "capture_start_utc"]
+__all__ = ["ENGINES", "ArchiveResult", "find_captures", "plan_archive", "run_archive", "capture_start_utc",
+           "archive_lock", "LOCK_NAME"]
+
+#: The lock file of an archive folder (hidden: Parquet readers skip it).
+LOCK_NAME = ".fmcw-archive.lock"
 
 ENGINES = ("dask", "serial")
 #: Thread counts of the numeric libraries in Dask workers: one core per worker process.
@@ -219,9 +230,9 @@ def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"-o {out}: exists and is not a folder; the archive is a folder of partitions")
+    run_started = time.time()
     if out.is_dir():
-        for f in out.glob(f"{TMP_PREFIX}*"):  # left by a worker that died while writing
-            f.unlink(missing_ok=True)
+        _remove_own_temp_files(out, run_started)
         present = {f.name for f in out.iterdir() if f.suffix == ".parquet"}
     else:
         present = set()
@@ -238,8 +249,8 @@ def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task
             with cap:
                 n = int(cap.n_complete_frames)
                 first = Path(cap.paths[0]) if cap.paths else path
-        except (FmcwError, OSError) as exc:
-            failed[str(path)] = str(exc)
+        except Exception as exc:  # noqa: BLE001 - any failure of one capture (MemoryError, a timeout) skips it
+            failed[str(path)] = _failure_line(exc)
             continue
         for note in prof.notes:
             if warn is not None:
@@ -252,10 +263,12 @@ def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task
         capture_id = first.resolve().as_posix()
         start = capture_start_utc(first)
         start_s = None if start is None else _parse_utc(start).timestamp()
-        meta = json.dumps(capture_metadata(capture_id, prof, settings, start_utc=start), sort_keys=True)
         k = int(frames_per_task) if frames_per_task is not None else max(1, round(1.0 / prof.config.frame_period_s))
         ckey = _capture_key(capture_id)
         digest = _digest(text, str(prof.device), str(prof.iq_order), settings_json, str(k))
+        # the footer carries the digest of its name, so that a rerun can tell a partition from a copy of another
+        meta = json.dumps(dict(capture_metadata(capture_id, prof, settings, start_utc=start), archive_digest=digest),
+                          sort_keys=True)
         names = [f"{ckey}.{digest}.f{a:09d}-{min(a + k, n):09d}.parquet" for a in range(0, n, k)]
         stale = sorted(x for x in present if x.startswith(ckey + ".") and x not in set(names))
         if stale:
@@ -263,15 +276,28 @@ def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task
                                  f"settings or another --frames-per-task ({stale[0]}, ...): write to a new -o "
                                  "folder or remove them")
             continue
+        mine, done_here = [], 0
         for name, a in zip(names, range(0, n, k)):
             if name in present:
-                existing += 1
-                continue
-            tasks.append(ArchiveTask(
+                problem = partition_problem(out / name, capture_id=capture_id, digest=digest)
+                if problem is None:
+                    done_here += 1
+                    continue
+                try:
+                    (out / name).unlink(missing_ok=True)
+                except OSError as exc:  # a folder in its place: not ours to remove
+                    failed[str(path)] = f"{out / name}: {problem}, and it cannot be replaced ({exc.strerror or exc})"
+                    break
+                if warn is not None:
+                    warn(f"{out / name}: {problem}; computing it again")
+            mine.append(ArchiveTask(
                 capture_path=str(path.resolve()), capture_id=capture_id, profile_text=text,
                 profile_source=prof.source, profile_kind=prof.kind, device=prof.device, iq_order=prof.iq_order,
                 stream_bytes=prof.stream_bytes, settings_json=settings_json, frame_start=a,
                 frame_stop=min(a + k, n), start_utc_s=start_s, metadata_json=meta, partition=name))
+        if str(path) not in failed:
+            tasks += mine
+            existing += done_here
     if len(failed) < n_captures:  # nothing is created when no capture can be read
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -280,7 +306,81 @@ def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task
     return tasks, existing, failed
 
 
+def _remove_own_temp_files(out: Path, run_started: float) -> None:
+    """Remove what a dead run left: temporary partitions in :data:`TMP_NAME`'s format, older than this run.
+
+    Nothing else in the folder is touched (a user's ``.tmp-notes.txt``, other
+    programs' files); another live run cannot be writing here, the lock says so.
+    """
+    for f in out.iterdir():
+        if not TMP_NAME.fullmatch(f.name):
+            continue
+        try:
+            st = f.lstat()
+        except OSError:
+            continue
+        if stat.S_ISREG(st.st_mode) and st.st_mtime < run_started:
+            f.unlink(missing_ok=True)
+
+
+def _failure_line(exc: BaseException) -> str:
+    """One line for a capture or task that failed (an FmcwError's message; the type for anything else)."""
+    text = " ".join(str(exc).split())
+    if isinstance(exc, (FmcwError, OSError)) and text:
+        return text[:1000]
+    return f"{type(exc).__name__}: {text[:300]}" if text else type(exc).__name__
+
+
+@contextlib.contextmanager
+def archive_lock(out_dir):
+    """Hold ``OUT/.fmcw-archive.lock`` (an advisory ``flock``) while a run writes into ``out_dir``.
+
+    The folder is created when missing (and removed again at the end when
+    the run left nothing in it but the lock). A second run into the same
+    folder gets a :class:`ParameterError` at once, naming the run that holds
+    it. The lock goes with its process: a run that died leaves no stale lock.
+    """
+    import fcntl
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"-o {out}: exists and is not a folder; the archive is a folder of partitions")
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        raise ParameterError(f"-o {out}: cannot create the archive folder's lock: {exc.strerror or exc}") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip()
+            raise ParameterError(f"-o {out}: another fmcw archive process is writing into this folder "
+                                 f"({' '.join(holder.split())[:120] or 'unknown process'}); wait for it to end, "
+                                 "or write to another folder") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} since {time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}\n".encode(), 0)
+        try:
+            yield out
+        finally:
+            os.ftruncate(fd, 0)
+    finally:
+        os.close(fd)
+        if created:
+            with contextlib.suppress(OSError):
+                if [f.name for f in out.iterdir()] == [LOCK_NAME]:
+                    (out / LOCK_NAME).unlink()
+                    out.rmdir()
+
+
 # ----------------------------------------------------------------- running
+def _task_failure(task, exc: BaseException) -> dict:
+    return {"partition": task.partition, "capture_id": task.capture_id, "n_frames": task.n_frames,
+            "status": "error", "error": f"frames [{task.frame_start}, {task.frame_stop}): {_failure_line(exc)}",
+            "n_points": 0, "damaged_frames": 0}
+
+
 def _progress(total, disable):
     from tqdm import tqdm
 
@@ -353,7 +453,11 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
         t0 = time.perf_counter()
         with _progress(len(tasks), not progress) as bar:
             for t in tasks:
-                _collect(result, fn(t, out), by_part)
+                try:
+                    r = fn(t, out)
+                except Exception as exc:  # noqa: BLE001 - MemoryError, a timeout ...: this capture is skipped
+                    r = _task_failure(t, exc)
+                _collect(result, r, by_part)
                 bar.update(1)
         result.seconds = time.perf_counter() - t0
         return result
@@ -388,6 +492,8 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
                     r = {"partition": t.partition, "capture_id": t.capture_id, "n_frames": t.n_frames,
                          "status": "error", "error": f"frames [{t.frame_start}, {t.frame_stop}) killed its workers "
                                                      f"repeatedly ({exc})"}
+                except Exception as exc:  # noqa: BLE001 - raised in the task (MemoryError, a timeout ...)
+                    r = _task_failure(keyed[fut.key], exc)
                 _collect(result, r, by_part)
                 fut.release()
                 bar.update(1)

@@ -22,15 +22,19 @@ Footer (file-level key-value metadata) of every partition:
 - ``fmcw.partition``: JSON ``{"frame_start", "frame_stop", "damaged_frames",
   "n_points"}``.
 
-A partition is written to a hidden temporary file in the same folder and
-renamed into place, so a partition that exists is complete; Parquet readers
-skip names starting with ``.`` or ``_``.
+A partition is written to a hidden temporary file in the same folder
+(``.tmp-<32 hex digits>-<partition name>``, :data:`TMP_NAME`) and renamed
+into place, so a partition that exists is complete; Parquet readers skip
+names starting with ``.`` or ``_``. A rerun still checks each partition it
+finds (:func:`partition_problem`: a file copied over another, or cut, is
+recomputed).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import uuid
 from pathlib import Path
 
@@ -40,13 +44,19 @@ from ..errors import CaptureError, FmcwError
 from ..pointcloud import POINT_DTYPE
 
 __all__ = ["ARCHIVE_COLUMNS", "POINT_COLUMNS", "points_table", "write_partition", "read_archive",
-           "read_archive_metadata", "read_partitions", "partition_files", "TMP_PREFIX"]
+           "read_archive_metadata", "read_partitions", "partition_files", "partition_problem", "TMP_PREFIX",
+           "TMP_NAME", "PARTITION_NAME"]
 
 #: Point fields stored per row (the per-frame ones are columns of their own).
 POINT_COLUMNS = tuple(n for n in POINT_DTYPE.names if n not in ("frame", "timestamp_s"))
 ARCHIVE_COLUMNS = ("capture_id", "frame_index", "frame_timestamp_s", "point_index") + POINT_COLUMNS
 TMP_PREFIX = ".tmp-"
 _SUFFIX = ".parquet"
+#: A partition's name: ``<capture key>.<digest>.f<first>-<stop>.parquet``.
+PARTITION_NAME = re.compile(r"(?P<key>[A-Za-z0-9_-]{1,80})\.(?P<digest>[0-9a-f]{10})\.f(?P<start>[0-9]{9})-"
+                            r"(?P<stop>[0-9]{9})\.parquet")
+#: The temporary name :func:`write_partition` writes a partition under (8 to 32 hex digits: older runs' too).
+TMP_NAME = re.compile(re.escape(TMP_PREFIX) + r"[0-9a-f]{8,32}-" + PARTITION_NAME.pattern)
 
 
 def _pa():
@@ -123,10 +133,48 @@ def _footer(f) -> dict:
     try:
         cap = json.loads(kv[b"fmcw.capture"])
         part = json.loads(kv[b"fmcw.partition"])
-    except (KeyError, ValueError) as exc:
+    except (KeyError, ValueError, TypeError, RecursionError) as exc:
         raise CaptureError(f"{f}: no fmcw.capture / fmcw.partition footer: not an fmcw archive partition "
                            f"({exc})") from None
     return {"file": f, "capture": cap, "partition": part}
+
+
+def partition_problem(path, *, capture_id: str, digest: str) -> str | None:
+    """Why the partition file ``path`` is not the one its name promises, or None when it is.
+
+    Its Parquet footer must be readable, with the archive's columns and the
+    ``fmcw.capture`` / ``fmcw.partition`` metadata; the capture it holds
+    (``capture_id``, ``archive_digest``: profile, lane layout, settings and
+    task size) and its frame range must be those in its name, and its row
+    count the one its footer records. Only the footer is read.
+    """
+    m = PARTITION_NAME.fullmatch(Path(path).name)
+    if m is None:
+        return "not a partition name"
+    try:
+        info = _footer(path)
+        _, pq = _pa()
+        meta = pq.read_metadata(path)
+        names = meta.schema.to_arrow_schema().names
+    except (CaptureError, OSError, ValueError) as exc:
+        return f"unreadable ({_first_line(exc)})"
+    cap, part = info["capture"], info["partition"]
+    if not isinstance(cap, dict) or not isinstance(part, dict):
+        return "its footer is not an fmcw partition's"
+    if list(names) != list(ARCHIVE_COLUMNS):
+        return "its columns are not the archive's"
+    if cap.get("capture_id") != capture_id or cap.get("archive_digest") != digest:
+        return "it holds another capture's points, or points made with other settings"
+    if (part.get("frame_start"), part.get("frame_stop")) != (int(m["start"]), int(m["stop"])):
+        return f"it holds frames [{part.get('frame_start')!r:.20}, {part.get('frame_stop')!r:.20}), not its name's"
+    if part.get("n_points") != meta.num_rows:
+        return f"{meta.num_rows} rows where its footer records {part.get('n_points')!r:.20}"
+    return None
+
+
+def _first_line(exc) -> str:
+    text = " ".join(str(exc).split())
+    return text[:160] or type(exc).__name__
 
 
 def read_partitions(path) -> list:

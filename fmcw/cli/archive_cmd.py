@@ -12,7 +12,8 @@ decoded with its own profile as ``fmcw process`` finds it (sidecar, or
 dask``, the default; N defaults to the cores) or on the cluster whose
 scheduler is at ``--scheduler``. OUT gets one Parquet partition per task
 (:mod:`fmcw.archive.parquet`); a rerun computes only the partitions that are
-missing. Exit status 0 when every capture was processed; 2 when a capture
+missing or damaged (each one found is checked). A second run into the same
+OUT refuses while the first holds its lock. Exit status 0 when every capture was processed; 2 when a capture
 was unreadable or corrupt (it is reported and skipped, the others are
 complete) or on wrong input.
 """
@@ -54,6 +55,7 @@ def register(sub) -> None:
 
 def _process(args) -> int:
     from ..archive import chain_settings, find_captures, plan_archive, run_archive
+    from ..archive.engine import archive_lock
     from ..errors import ParameterError
     from .process_cmd import chain_options, mounting_from_args
 
@@ -66,13 +68,14 @@ def _process(args) -> int:
     settings = chain_settings(board=args.board, mounting=mounting_from_args(args), format=args.format,
                               device=args.device, iq_order=args.iq_order, **chain_options(args))
     captures = find_captures(args.sources)
-    tasks, existing, failed = plan_archive(captures, args.output, settings, cfg=args.cfg,
-                                           frames_per_task=args.frames_per_task,
-                                           warn=lambda m: print(f"fmcw: warning: {m}", file=sys.stderr))
-    _refuse_if_none_usable(captures, failed)
-    res = run_archive(tasks, args.output, engine=args.engine, scheduler=args.scheduler, workers=args.workers,
-                      progress=not args.quiet, existing=existing, failed=failed)
-    _refuse_if_none_usable(captures, res.failed)
+    with archive_lock(args.output):  # a second run into the same folder refuses (exit 2) instead of racing
+        tasks, existing, failed = plan_archive(captures, args.output, settings, cfg=args.cfg,
+                                               frames_per_task=args.frames_per_task,
+                                               warn=lambda m: print(f"fmcw: warning: {m}", file=sys.stderr))
+        _refuse_if_none_usable(captures, failed)
+        res = run_archive(tasks, args.output, engine=args.engine, scheduler=args.scheduler, workers=args.workers,
+                          progress=not args.quiet, existing=existing, failed=failed)
+        _refuse_if_none_usable(captures, res.failed)
     rate = f", {res.frames_per_s:.1f} frames/s" if res.computed else ""
     notes = [f"{len(captures) - len(res.failed)} of {len(captures)} captures",
              f"{res.computed} partitions written ({res.n_frames} frames, {res.n_points} points{rate})",

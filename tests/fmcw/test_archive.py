@@ -142,8 +142,8 @@ def test_worker_killed_mid_run_result_complete_without_duplicates(sim_dir, seria
     client.wait_for_workers(2, timeout=60)
 
 
-class _Crash(Exception):
-    pass
+class _Crash(BaseException):
+    """The process dies mid-run (not one capture's failure, which is reported and skipped)."""
 
 
 def test_rerun_after_partial_run_computes_only_missing_partitions(sim_dir, serial_table, tmp_path):
