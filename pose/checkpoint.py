@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 import os
 import pickle
+import re
 import warnings
 import zipfile
 from dataclasses import dataclass, field, fields
@@ -397,6 +398,46 @@ def validate_encoder_dict(d, kind: str, config: dict) -> None:
         _bounds_ok(d.get("bounds"), ["x_m", "y_m", "z_m", "velocity_mps", "power_db"], "mars-map")
 
 
+_PICKLED_GLOBAL = re.compile(r"GLOBAL ([A-Za-z_][\w.]{0,80})")
+
+
+def _file_kind(path) -> str:
+    """What the file looks like from its first bytes, for messages."""
+    try:
+        with open_untrusted(path, what="model file") as f:
+            head = f.read(8)
+    except (FmcwError, OSError):
+        return "a file"
+    if head.startswith(b"PK\x03\x04"):
+        return "a torch.save zip archive"
+    if head[:1] == b"\x80":
+        return "a bare Python pickle (an old torch.save format)"
+    return "not a torch.save file" if head else "an empty file"
+
+
+def _unloadable_reason(path, exc) -> str:
+    """Why ``torch.load(weights_only=True)`` refused a file, in this toolkit's words.
+
+    Torch's own message advises loading with ``weights_only=False``: that runs
+    whatever code the file holds, so it is never repeated. The reason says
+    what the file is instead: which pickled objects it holds (by name, never
+    run), or that it is damaged.
+    """
+    kind = _file_kind(path)
+    text = str(exc)
+    if "Weights only load failed" in text or "WeightsUnpickler" in text:
+        names = sorted(set(_PICKLED_GLOBAL.findall(text)))
+        what = (f"Python objects ({', '.join(names)[:200]})" if names
+                else "pickle instructions other than tensors and plain data")
+        return (f"{kind} that holds {what}; a pose checkpoint holds only tensors and plain data, and a file that "
+                "holds more is refused for safety, without running it (it may run any code: do not load it elsewhere "
+                "either)")
+    first = " ".join(text.split())
+    if "weights_only" in first:  # any other torch message that gives the same advice
+        first = ""
+    return f"{kind}, damaged or of another program ({type(exc).__name__}{': ' + first[:200] if first else ''})"
+
+
 def load_checkpoint(path) -> PoseModel:
     """Read a checkpoint safely (``weights_only=True``); raise :class:`CheckpointError` if it is not one.
 
@@ -417,11 +458,7 @@ def load_checkpoint(path) -> PoseModel:
     except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile,
             AttributeError, ImportError, TypeError, KeyError, IndexError, UnicodeDecodeError,
             NotImplementedError, OverflowError, MemoryError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(
-            f"{p}: not a loadable pose checkpoint (corrupted, or it holds objects other than "
-            f"tensors and plain data, which are refused for safety): {first[:300]}"
-        ) from exc
+        raise CheckpointError(f"{p}: not a loadable pose checkpoint: {_unloadable_reason(p, exc)}") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{p}: not a pose checkpoint of this toolkit (no format = {FORMAT!r})")
     if payload.get("version") != VERSION:

@@ -83,3 +83,36 @@ def test_fuzz_checkpoints(tmp_path, fuzz_rng, fuzz_cases, run_python):
     failures = [ln for ln in lines if " FAIL " in ln]
     assert not failures, "\n".join(failures)
     assert lines[0] == "000_good.pt ok"
+
+
+class _Evil:
+    """Pickles as a call of ``print``: what a hostile checkpoint does with ``os.system``."""
+
+    def __reduce__(self):
+        return (print, ("PAYLOAD RAN",))
+
+
+def test_a_pickle_payload_is_refused_without_torchs_advice(tmp_path, run_cli_cases, assert_case_refused):
+    import pickle
+
+    files = {}
+    torch.save({"format": "fmcw-pose-checkpoint", "evil": _Evil()}, tmp_path / "zip.pt")
+    files["zip"] = tmp_path / "zip.pt"
+    with open(tmp_path / "legacy.pt", "wb") as f:
+        pickle.dump({"evil": _Evil()}, f, protocol=2)
+    files["legacy"] = tmp_path / "legacy.pt"
+    (tmp_path / "garbage.pt").write_bytes(b"PK\x03\x04" + bytes(200))
+    files["garbage"] = tmp_path / "garbage.pt"
+    (tmp_path / "empty.pt").write_bytes(b"")
+    files["empty"] = tmp_path / "empty.pt"
+    points = tmp_path / "p.npz"
+    from fmcw.pointcloud import PointCloud, save_npz
+
+    save_npz(points, [PointCloud.from_fields(x_m=[1.0], y_m=[2.0], z_m=[0.0])])
+    results = run_cli_cases([["pose", "predict", f, points, "-o", tmp_path / f"{k}.npz"] for k, f in files.items()])
+    for (kind, _), res in zip(files.items(), results):
+        assert_case_refused(res)
+        assert "PAYLOAD RAN" not in res.stdout + res.stderr, kind
+        assert "weights_only" not in res.stderr and "trust" not in res.stderr, (kind, res.stderr)
+    assert "Python objects (print)" in results[0].stderr and "torch.save zip archive" in results[0].stderr
+    assert "bare Python pickle" in results[1].stderr
