@@ -202,6 +202,10 @@ def _handler(args) -> int:
         raise ParameterError(f"--duration-s = {args.duration_s} is outside the allowed range (0, inf)")
     if not 0 <= args.port <= 65535:
         raise ParameterError(f"--port = {args.port} is outside the allowed range [0, 65535]")
+    from .web import check_origin
+
+    for origin in args.allow_origin:  # refused before the model and the source start
+        check_origin(origin)
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     model = load_checkpoint(args.model)
     if model.encoder is None or model.encoder.kind != "mmpose-image":
