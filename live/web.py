@@ -23,7 +23,8 @@ it served:
   page open in the browser could otherwise connect to it);
 - ``/ws`` and ``/metrics`` need the run's token, ``?token=...``: a random
   string made at start and printed in the page's URL (:attr:`LiveServer.url`);
-  the page passes it on to its WebSocket;
+  the page passes it on to its WebSocket (a client that is not a browser
+  page sends no ``Origin``: the token and ``Host`` are what it needs);
 - ``allow_origins`` (``fmcw live --allow-origin``) adds origins deliberately,
   and their ``host:port`` as a ``Host`` (e.g. the machine's address when
   serving on ``0.0.0.0``).

@@ -352,6 +352,7 @@ def archive_lock(out_dir):
     except OSError as exc:
         raise ParameterError(f"-o {out}: cannot create the archive folder's lock: {exc.strerror or exc}") from None
     try:
+        locked = True
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -359,12 +360,21 @@ def archive_lock(out_dir):
             raise ParameterError(f"-o {out}: another fmcw archive process is writing into this folder "
                                  f"({' '.join(holder.split())[:120] or 'unknown process'}); wait for it to end, "
                                  "or write to another folder") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()} since {time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}\n".encode(), 0)
+        except OSError as exc:  # a file system without locks (some network mounts): go on, and say so
+            import warnings
+
+            locked = False
+            warnings.warn(f"-o {out}: cannot lock the archive folder ({exc.strerror or exc}); make sure no other "
+                          "fmcw archive process writes into it at the same time", stacklevel=3)
+        if locked:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()} since {time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}\n".encode(),
+                      0)
         try:
             yield out
         finally:
-            os.ftruncate(fd, 0)
+            if locked:
+                os.ftruncate(fd, 0)
     finally:
         os.close(fd)
         if created:
