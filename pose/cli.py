@@ -452,7 +452,8 @@ def _check_provenance(args, trained: dict, prov: dict, power_field: str, two_rad
     files = [("", args.points, prov["r1"])] + ([("R-2 ", args.r2 or args.points, prov["r2"])] if two_radar else [])
     fields = (prov["r1"] or {}).get("power_fields")
     if fields is not None and power_field not in fields:
-        problems.append(f"power field {power_field!r}: {args.points} does not carry it (it has {fields})")
+        problems.append(f"power field {power_field!r}: {args.points} does not carry it (it has "
+                        f"{describe_value('power_fields', fields)})")
     given = pose_summary(prov["r1"], power_field=power_field, r2=prov["r2"] if two_radar else None)
     mism, unknown = compare_provenance(trained, given)
     if not two_radar:

@@ -185,3 +185,32 @@ def test_fifo_is_refused(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(FmcwError, match="FIFO"):
         load_npz(fifo)
+
+
+def test_schema_accepts_what_the_writers_write_and_older_records(cfg):
+    from fmcw.provenance import check_provenance, onchip_provenance
+
+    for rec in (chain_provenance(Chain(cfg, mounting=Mounting((0.0, 0.0, 1.0), yaw_deg=10.0)), producer="t"),
+                onchip_provenance(cfg), onchip_provenance(None)):
+        assert decode_provenance(encode_provenance(rec)) == rec
+    old = {"format": "fmcw-point-provenance", "chain": {"peak_grouping": False}}  # fields added later are absent
+    assert check_provenance(old) is old
+
+
+@pytest.mark.parametrize("path, value, words", [
+    (("chain",), [1], "chain = [1] is not an object"),
+    (("mounting", "position_m"), [0.5] * 200_000, "is not a list of 3 numbers"),
+    (("mounting", "yaw_deg"), "ninety", "mounting.yaw_deg = 'ninety' is not a finite number"),
+    (("chain", "aoa_fov_deg"), [1.0, 2.0], "chain.aoa_fov_deg = [1.0, 2.0] is not a list of 4 numbers"),
+    (("power_fields",), 7, "power_fields = 7 is not a list"),
+])
+def test_schema_refuses_wrong_types_and_lengths_in_one_short_line(cfg, path, value, words):
+    rec = chain_provenance(Chain(cfg), producer="t")
+    d = rec
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] = value
+    with pytest.raises(CaptureError, match="provenance") as info:
+        decode_provenance(encode_provenance(rec), what="p.npz")
+    msg = str(info.value)
+    assert words in msg and len(msg) < 300 and "\n" not in msg
