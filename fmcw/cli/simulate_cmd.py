@@ -2,7 +2,7 @@
 
 Usage::
 
-    fmcw simulate [--cfg CFG] --scene walk|arm-left|arm-right|arms|stand|point
+    fmcw simulate [--cfg CFG] --scene walk|arm-left|arm-right|arms|stand|point|crowd
                   --frames N --seed S -o DIR
                   [--point R_M,V_MPS,AZ_DEG[,EL_DEG,RCS_DBSM] ...]
                   [--format studio|cli|packets|pcap] [--mode fast|exact]
@@ -77,7 +77,8 @@ def register(sub) -> None:
     p.add_argument("--scatterers", type=int, default=500, metavar="N",
                    help="surface points of each person (default 500)")
     p.add_argument("--people", type=int, default=1, metavar="N",
-                   help="people doing the scene's motion side by side, 1 to 4 (default 1)")
+                   help="people doing the scene's motion side by side, 1 to 4 (default 1); with --scene crowd, "
+                        "1 to 7 people walking, stopping to stand and crossing")
     p.add_argument("--start-utc", metavar="ISO", help="UTC time of frame 0 (default: now)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=_handler)

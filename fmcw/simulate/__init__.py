@@ -16,10 +16,10 @@
 Nothing here imports torch.
 """
 
-from .human import ArmSwing, BodyShape, Person, Stand, Walk, random_person
+from .human import ArmSwing, BodyShape, Person, Stand, Walk, WalkStop, random_person
 from .radar_equation import AntennaPattern, Frontend, received_power_w, thermal_noise_power_w
 from .run import CAPTURE_NAMES, run_simulation
-from .scene import SCENES, Radar, Scene, SceneSimulator, make_scene, paper_radars, room_clutter
+from .scene import CROWD_MAX_PEOPLE, SCENES, Radar, Scene, SceneSimulator, crowd_people, make_scene, paper_radars, room_clutter
 from .scatterers import Scatterer, point_target, spherical_to_xyz
 from .signal import (MODES, RadarGeometry, effective_slope_hz_per_s, frame_start_s, if_signal, radar_geometry,
                      rng_for_frame, sample_times_s, simulate_frame, static_if_signal, to_adc)
@@ -48,12 +48,15 @@ __all__ = [
     "Walk",
     "ArmSwing",
     "Stand",
+    "WalkStop",
     "random_person",
     "Radar",
     "Scene",
     "SceneSimulator",
     "SCENES",
     "make_scene",
+    "crowd_people",
+    "CROWD_MAX_PEOPLE",
     "paper_radars",
     "room_clutter",
     "run_simulation",

@@ -78,6 +78,7 @@ __all__ = [
     "Walk",
     "ArmSwing",
     "Stand",
+    "WalkStop",
     "Person",
     "walking_cycle",
     "random_person",
@@ -501,8 +502,65 @@ class Stand(_Motion):
         return p
 
 
+@dataclass(frozen=True)
+class WalkStop(_Motion):
+    """Walking a straight line for ``walk_s`` seconds, then standing still where the walk ended.
+
+    A person who comes in and stops (the crowd scene's "standing" people,
+    and the case a tracker must not lose: the radar sees them move, then
+    hardly at all).
+
+    Parameters
+    ----------
+    speed_mps : float
+    start_m : (2,) float
+        Line start (x, y), metres.
+    heading_deg : float
+        Line direction (0 = away from the radar along +y, 90 = +x).
+    walk_s : float
+        How long the walk lasts; the person stands from then on, facing the
+        way they walked.
+    phase, arm_swing : float
+        As :class:`Walk`.
+    """
+
+    speed_mps: float = 1.0
+    start_m: tuple = (0.0, 2.0)
+    heading_deg: float = 0.0
+    walk_s: float = 2.0
+    phase: float = 0.0
+    arm_swing: float = 1.0
+
+    kind = "walk-stop"
+
+    def __post_init__(self):
+        if not (0.0 <= float(self.walk_s) <= 3600.0):
+            raise ParameterError(f"walk_s = {self.walk_s!r} is outside the allowed range [0, 3600]")
+        object.__setattr__(self, "start_m", tuple(float(v) for v in self.start_m))
+        self._walk()  # validates speed and arm swing
+
+    def _walk(self) -> Walk:
+        return Walk(speed_mps=self.speed_mps, path="line", start_m=self.start_m, heading_deg=self.heading_deg,
+                    phase=self.phase, arm_swing=self.arm_swing)
+
+    def params(self, t, dims) -> dict:
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        walk = self._walk()
+        p = walk.params(np.minimum(t, self.walk_s), dims)
+        still = t > self.walk_s
+        if np.any(still):
+            rest = _zeros_params(t)
+            end_xy, _ = walk._path(np.array([self.speed_mps * self.walk_s]))
+            rest["root_xy"][:] = end_xy[0]
+            rest["heading"][:] = self.heading_deg * _DEG
+            for key, value in rest.items():
+                if isinstance(value, np.ndarray):
+                    p[key] = np.where(still.reshape((-1,) + (1,) * (value.ndim - 1)), value, p[key])
+        return p
+
+
 #: Motion classes by kind.
-MOTIONS = {"walk": Walk, "arm-swing": ArmSwing, "stand": Stand}
+MOTIONS = {"walk": Walk, "arm-swing": ArmSwing, "stand": Stand, "walk-stop": WalkStop}
 
 
 # ---------------------------------------------------------------- kinematics

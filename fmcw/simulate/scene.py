@@ -31,7 +31,7 @@ import numpy as np
 
 from ..boards import Board, Mounting, get_board
 from ..errors import ParameterError
-from .human import N_JOINTS, Person, random_person
+from .human import N_JOINTS, BodyShape, Person, Walk, WalkStop, random_person
 from .radar_equation import Frontend
 from .scatterers import Scatterer, point_target
 from .signal import MODES, _adc, _add_complex, _synthesize, frame_start_s, static_if_signal
@@ -44,11 +44,61 @@ __all__ = [
     "paper_radars",
     "room_clutter",
     "make_scene",
+    "crowd_people",
+    "CROWD_MAX_PEOPLE",
     "parse_point",
 ]
 
 #: Scene names of :func:`make_scene` (and ``fmcw simulate --scene``).
-SCENES = ("walk", "arm-left", "arm-right", "arms", "stand", "point")
+SCENES = ("walk", "arm-left", "arm-right", "arms", "stand", "point", "crowd")
+
+# The crowd's places, in the order people are added: (motion, its fields). The first three never come
+# closer than about 0.8 m; the fourth and fifth walk parallel lines 0.6 m apart in opposite directions and
+# pass each other at x = 0 at t = 2 s; the sixth and seventh fill the back of the room.
+_CROWD = (
+    (Walk, dict(speed_mps=0.8, path="ellipse", centre_m=(1.2, 4.2), radii_m=(0.5, 0.35))),
+    (WalkStop, dict(speed_mps=0.8, start_m=(-2.6, 1.6), heading_deg=30.0, walk_s=1.2)),
+    (Walk, dict(speed_mps=0.6, path="line", start_m=(2.3, 1.6), heading_deg=0.0)),
+    (Walk, dict(speed_mps=0.9, path="line", start_m=(-1.8, 2.5), heading_deg=90.0)),
+    (Walk, dict(speed_mps=0.9, path="line", start_m=(1.8, 3.1), heading_deg=270.0)),
+    (Walk, dict(speed_mps=0.7, path="ellipse", centre_m=(-1.2, 4.3), radii_m=(0.45, 0.3))),
+    (WalkStop, dict(speed_mps=0.6, start_m=(0.6, 4.6), heading_deg=200.0, walk_s=1.5)),
+)
+#: Most people of the crowd scene.
+CROWD_MAX_PEOPLE = len(_CROWD)
+
+
+def crowd_people(n_people: int, seed=None, n_scatterers: int = 500) -> list:
+    """The people of the ``"crowd"`` scene: walking, stopping to stand, and two crossing.
+
+    Person 1 walks round an ellipse at the back right; person 2 walks in
+    from the left and stands still from t = 1.2 s; person 3 walks away from
+    the radar on the right; persons 4 and 5 walk towards each other on
+    lines 0.6 m apart (y = 2.5 and 3.1 m) and pass at x = 0 at t = 2 s;
+    persons 6 and 7 circle and stop at the back. Body sizes and gait phases
+    are drawn from ``seed``; the paths are fixed so that crossings happen
+    when the scene says.
+
+    Parameters
+    ----------
+    n_people : int
+        1 to :data:`CROWD_MAX_PEOPLE`.
+    seed : int or SeedSequence, optional
+    n_scatterers : int
+        Surface points of each person.
+    """
+    if not 1 <= int(n_people) <= CROWD_MAX_PEOPLE:
+        raise ParameterError(f"n_people = {n_people!r} is outside the allowed range [1, {CROWD_MAX_PEOPLE}] "
+                             "for the crowd scene")
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    people = []
+    for i, s_i in enumerate(ss.spawn(int(n_people))):
+        rng = np.random.default_rng(s_i)
+        motion_cls, kw = _CROWD[i]
+        motion = motion_cls(phase=float(rng.random()), arm_swing=float(rng.uniform(0.7, 1.3)), **kw)
+        people.append(Person(motion, BodyShape.random(rng), n_scatterers=n_scatterers, seed=rng,
+                             name=f"person-{i + 1}"))
+    return people
 
 
 @dataclass(frozen=True)
@@ -240,10 +290,11 @@ def make_scene(kind: str, seed=None, *, clutter: bool = True, points=(), n_scatt
 
     Parameters
     ----------
-    kind : {"walk", "arm-left", "arm-right", "arms", "stand", "point"}
+    kind : {"walk", "arm-left", "arm-right", "arms", "stand", "point", "crowd"}
         A person walking round an ellipse in front of the radars, swinging
         the left, right or both arms, standing, or no person (point targets
-        only; a 2 m, 0 m/s, 0° target when ``points`` is empty).
+        only; a 2 m, 0 m/s, 0° target when ``points`` is empty); or a crowd
+        of ``n_people`` walking, stopping and crossing (:func:`crowd_people`).
     seed : int, optional
         Body size, motion, surface points and clutter.
     clutter : bool
@@ -259,7 +310,8 @@ def make_scene(kind: str, seed=None, *, clutter: bool = True, points=(), n_scatt
         offsets and leakage (seeded).
     n_people : int
         People doing ``kind`` side by side, 1.3 m apart across the room
-        (ignored for ``"point"``).
+        (ignored for ``"point"``); for ``"crowd"`` the people of
+        :func:`crowd_people` (1 to :data:`CROWD_MAX_PEOPLE`).
     """
     if kind not in SCENES:
         raise ParameterError(f"scene = {kind!r} is not one of {SCENES}")
@@ -269,10 +321,12 @@ def make_scene(kind: str, seed=None, *, clutter: bool = True, points=(), n_scatt
     s_person, s_clutter, s_front = ss.spawn(3)
     if radars is None:
         radars = paper_radars(seed=int(s_front.generate_state(1)[0]) if realistic_frontend else None)
-    if not 1 <= int(n_people) <= 4:
+    if kind != "crowd" and not 1 <= int(n_people) <= 4:
         raise ParameterError(f"n_people = {n_people!r} is outside the allowed range [1, 4]")
     people = []
-    if kind != "point":
+    if kind == "crowd":
+        people = crowd_people(n_people, s_person, n_scatterers)
+    elif kind != "point":
         for i, s_i in enumerate(s_person.spawn(int(n_people))):
             rng = np.random.default_rng(s_i)
             x = 1.3 * (i - 0.5 * (int(n_people) - 1)) + float(rng.normal(0.0, 0.1))
