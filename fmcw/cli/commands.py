@@ -38,6 +38,7 @@ from .config_cmd import register as register_config
 from .data_cmd import register as register_data
 from .process_cmd import register as register_process
 from .simulate_cmd import register as register_simulate
+from .track_cmd import register as register_track
 
 __all__ = ["COMMANDS"]
 
@@ -49,6 +50,7 @@ COMMANDS = (
     (("capture",), register_capture_record),  # fmcw capture record (hw: the DCA1000EVM)
     ((), register_simulate),  # fmcw simulate
     ((), register_process),  # fmcw process, fmcw plot
+    ((), register_track),  # fmcw track
     ((), register_archive),  # fmcw archive process (Dask or serial)
     ((), register_bench),  # fmcw bench NAME
     ((), register_pose),  # fmcw pose train | evaluate | compress | predict

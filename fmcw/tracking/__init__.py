@@ -7,7 +7,8 @@
   moving points and the states detect → active → free, written from TI's
   documentation and the papers (not from TI's code).
 - :mod:`~fmcw.tracking.nearest`: :class:`NearestNeighbourTracker`, the naive
-  baseline (clusters and nearest-neighbour matching) the figures are compared with.
+  baseline (clusters and nearest-neighbour matching) the figures are compared with,
+  and :func:`assign_by_depth` (R-2's points to R-1's tracks).
 - :mod:`~fmcw.tracking.files`: TRACKS.npz, written and read (:func:`save_tracks`,
   :func:`load_tracks`).
 - :mod:`~fmcw.tracking.metrics`: MOTA, IDF1, identity switches and position
@@ -16,6 +17,8 @@
 
 from .group import (MAX_TRACK_ID, POINT_NOT_ASSOCIATED, POINT_OUTSIDE, POINT_TOO_WEAK, STATE_ACTIVE, STATE_DETECT,
                     STATE_NAMES, TRACK_DTYPE, GroupTracker, TrackFrame)
+from .files import TrackFile, load_tracks, save_tracks
+from .nearest import NearestNeighbourTracker, assign_by_depth
 from .params import STATE_MODELS, TrackerParams, parse_box
 
 __all__ = [
@@ -32,4 +35,9 @@ __all__ = [
     "POINT_OUTSIDE",
     "POINT_NOT_ASSOCIATED",
     "MAX_TRACK_ID",
+    "NearestNeighbourTracker",
+    "assign_by_depth",
+    "save_tracks",
+    "load_tracks",
+    "TrackFile",
 ]
