@@ -7,4 +7,4 @@ and ``run(args) -> dict``; the dict is what ``--json`` prints.
 __all__ = ["BENCHMARKS"]
 
 #: Benchmark names, each a module of this package.
-BENCHMARKS = ("chain", "simulate", "pose", "capture", "e2e", "archive")
+BENCHMARKS = ("chain", "simulate", "pose", "capture", "e2e", "archive", "track")

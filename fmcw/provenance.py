@@ -241,8 +241,11 @@ def encode_provenance(record: dict) -> np.ndarray:
     return np.frombuffer(text.encode("utf-8"), dtype=np.uint8).copy()
 
 
-def decode_provenance(array, *, what: str = "provenance") -> dict:
-    """The record stored by :func:`encode_provenance`; :class:`CaptureError` naming ``what`` when it is not one."""
+def decode_provenance(array, *, what: str = "provenance", expected_format: str = FORMAT) -> dict:
+    """The record stored by :func:`encode_provenance`; :class:`CaptureError` naming ``what`` when it is not one.
+
+    ``expected_format`` is the record's ``format`` (a track file's is ``"fmcw-tracks"``).
+    """
     a = np.asarray(array)
     if a.dtype.kind == "U" and a.ndim == 0:  # tolerated: the text as a 0-d string array
         raw = str(a[()]).encode("utf-8")
@@ -257,8 +260,9 @@ def decode_provenance(array, *, what: str = "provenance") -> dict:
         record = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise CaptureError(f"{what}: not valid UTF-8 JSON ({str(exc)[:120]})") from None
-    if not isinstance(record, dict) or record.get("format") != FORMAT:
-        raise CaptureError(f"{what}: not a point-file provenance record (format != {FORMAT!r})")
+    if not isinstance(record, dict) or record.get("format") != expected_format:
+        kind = "point-file provenance" if expected_format == FORMAT else f"{expected_format} provenance"
+        raise CaptureError(f"{what}: not a {kind} record (format != {expected_format!r})")
     return record
 
 

@@ -135,9 +135,8 @@ def load_tracks(path) -> TrackFile:
             if len(shape) != 1 or dtype != np.uint8:
                 raise CaptureError(f"{path}: member {key!r} must be 1-D uint8, got shape {shape} dtype {dtype}")
             check_limit("max_points", shape[0], what=f"{path}: {key}")
-        prov = decode_provenance(npz.read("provenance"), what=f"{path}: member 'provenance'")
-        if not isinstance(prov, dict) or prov.get("format") != TRACKS_FORMAT:
-            raise CaptureError(f"{path}: its provenance is not a track file's (format {TRACKS_FORMAT!r})")
+        prov = decode_provenance(npz.read("provenance"), what=f"{path}: member 'provenance'",
+                                 expected_format=TRACKS_FORMAT)
         index = npz.read("frame_index").astype(np.int64)
         stamps = npz.read("frame_timestamp_s").astype(np.float64)
         refused = npz.read("refused").astype(np.int64) if "refused" in h else np.zeros(n_frames, np.int64)
