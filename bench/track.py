@@ -1,7 +1,7 @@
 """Group tracker speed: one frame of ``--people`` walking people (default 10), target 0.2 ms.
 
 The clouds are synthetic, so that the figure is the tracker's alone: each
-person is ``--points`` points (default 25) scattered 0.12 m round a body
+person is ``--points-per-person`` points (default 25) scattered 0.12 m round a body
 centre walking a straight line at 1 m/s in a 6 m x 5 m room, with the
 radial velocity a radar at the origin measures plus 0.3 m/s of spread
 (limbs), and ``--noise-points`` (default 20) points of clutter spread over
@@ -32,7 +32,8 @@ TARGET_MS = 0.2
 
 def add_arguments(parser) -> None:
     parser.add_argument("--people", type=int, default=10, help="people in the room (default %(default)s)")
-    parser.add_argument("--points", type=int, default=25, help="points of each person (default %(default)s)")
+    parser.add_argument("--points-per-person", type=int, default=25,
+                        help="points of each person (default %(default)s)")
     parser.add_argument("--noise-points", type=int, default=20, help="clutter points per frame (default %(default)s)")
     parser.add_argument("--frames", type=int, default=400, help="timed frames (default %(default)s)")
     parser.add_argument("--warmup", type=int, default=20, help="untimed frames first (default %(default)s)")
@@ -102,7 +103,13 @@ def _measure(people, points, noise_points, frames, warmup, state_model, seed) ->
 
 
 def run(args) -> dict:
-    params = dict(people=args.people, points=args.points, noise_points=args.noise_points, frames=args.frames,
+    from fmcw.errors import ParameterError
+
+    for name, low in (("people", 1), ("points_per_person", 1), ("noise_points", 0), ("frames", 1), ("warmup", 0)):
+        if getattr(args, name) < low:
+            raise ParameterError(f"--{name.replace('_', '-')} = {getattr(args, name)} is outside the allowed range "
+                                 f"[{low}, inf)")
+    params = dict(people=args.people, points=args.points_per_person, noise_points=args.noise_points, frames=args.frames,
                   warmup=args.warmup, state_model=args.state_model, seed=args.seed)
     if args.in_process:
         return _measure(**params)

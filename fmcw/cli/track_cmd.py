@@ -82,12 +82,12 @@ def _track(args) -> int:
     from ..tracking import GroupTracker, NearestNeighbourTracker, assign_by_depth, save_tracks
     from ..tracking.files import tracks_provenance
 
-    if args.output is None and not args.json_lines:
-        raise ParameterError("fmcw track needs -o TRACKS.npz or --json-lines")
     if args.warmup_frames < 0:
         raise ParameterError(f"--warmup-frames = {args.warmup_frames} is outside the allowed range [0, inf)")
     truth = _truth(args.truth) if args.truth else None
     clouds, prov = _clouds(args.input, args, role="INPUT")
+    if args.output is None and not args.json_lines:
+        raise ParameterError("fmcw track needs -o TRACKS.npz or --json-lines")
     r2_clouds, r2_prov = (None, None)
     if args.r2:
         r2_clouds, r2_prov = _clouds(args.r2, args, role="--r2")

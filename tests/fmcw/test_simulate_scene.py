@@ -110,7 +110,7 @@ def test_parse_point_and_bad_scenes():
         Scene([Radar("A"), Radar("A")])
     with pytest.raises(ParameterError, match="radar name"):
         Radar("R 1")
-    assert set(SCENES) == {"walk", "arm-left", "arm-right", "arms", "stand", "point"}
+    assert set(SCENES) == {"walk", "arm-left", "arm-right", "arms", "stand", "point", "crowd"}
     assert np.all(room_clutter(seed=0).velocity_mps == 0)
 
 
@@ -168,3 +168,29 @@ def test_bench_simulate_reports_both_modes():
     assert r["fast"]["n_scatterers"] >= 100 and r["fast"]["frame_median_ms"] > 0
     assert r["fast"]["n_radars"] == 2 and "exact" not in r
     assert "fast" in bench_sim.format_result(r)
+
+
+def test_crowd_scene_people_walk_stop_and_cross():
+    from fmcw.simulate import CROWD_MAX_PEOPLE, WalkStop
+
+    scene = make_scene("crowd", seed=1, n_people=5, n_scatterers=60, clutter=False)
+    assert [p.name for p in scene.people] == [f"person-{i}" for i in range(1, 6)]
+    t = np.arange(0.0, 3.5, 0.05)
+    xy = scene.skeletons(t)[:, :, 1, :2]  # SpineMid, (person, t, 2)
+    # person 2 walks for 1.2 s and then stands still
+    assert isinstance(scene.people[1].motion, WalkStop)
+    assert np.linalg.norm(xy[1, 5] - xy[1, 0]) > 0.15
+    assert np.allclose(xy[1, t > 1.25], xy[1, -1])
+    # persons 4 and 5 pass each other on lines 0.6 m apart, at x = 0 about t = 2 s
+    gap = np.linalg.norm(xy[3] - xy[4], axis=1)
+    assert abs(gap.min() - 0.6) < 0.08 and abs(t[np.argmin(gap)] - 2.0) < 0.15
+    assert xy[3, 0, 0] < xy[4, 0, 0] and xy[3, -1, 0] > xy[4, -1, 0]
+    # nobody else comes that close to anyone
+    for i in range(5):
+        for j in range(i + 1, 5):
+            if {i, j} != {3, 4}:
+                assert np.linalg.norm(xy[i] - xy[j], axis=1).min() > 0.7, (i, j)
+    with pytest.raises(ParameterError, match="crowd"):
+        make_scene("crowd", n_people=CROWD_MAX_PEOPLE + 1)
+    with pytest.raises(ParameterError, match=r"\[1, 4\]"):
+        make_scene("walk", n_people=5)
