@@ -204,6 +204,9 @@ def register(sub) -> None:
                    help="ground truth by frame index (`joints` (n_frames, 25, 3), e.g. fmcw simulate's "
                         "skeleton.npz): print the errors of the prediction")
     p.add_argument("--figure", default=None, metavar="FIG.png", help="draw a few predicted (and true) skeletons")
+    p.add_argument("--tracks", default=None, metavar="TRACKS.npz",
+                   help="fmcw track's tracks of POINTS: one skeleton per track and frame, keyed by track id "
+                        "(pose.people)")
     from fmcw.cli.options import add_limit_options
 
     add_limit_options(p, ("max_points", "max_frames", "max_array_bytes", "max_model_parameters"))
@@ -375,6 +378,10 @@ def _predict(args) -> int:
                                                          tolerance_s=args.tolerance_s, r2_path=args.r2,
                                                          with_provenance=True)
     _check_provenance(args, trained, prov, power_field, two_radar=clouds_r2 is not None)
+    if args.tracks:
+        from .people import predict_people
+
+        return predict_people(args, model, clouds, clouds_r2, index, stamps, prov)
     if not clouds.points.shape[0] and (clouds_r2 is None or not clouds_r2.points.shape[0]):
         raise ParameterError(f"{args.points}: none of its {len(clouds)} frames holds a point; "
                              f"nothing to predict from, nothing written to {args.output}")
