@@ -195,6 +195,41 @@ def _save_stream(output, clouds, cfg, port) -> None:
         raise OutputError(f"{exc}; the {len(clouds)} frames read were saved to {rescue}") from None
 
 
+def _chip_tracks(args, cfg, rec):
+    """The chip's tracker output (hw.tracker_tlv) when the recording is a people-tracking demo's, else None."""
+    from fmcw.errors import ParameterError
+
+    if any(len(c) for c in rec.clouds):  # TLV 1 points: the out-of-box demo, which tracks nobody
+        if args.tracks:
+            raise ParameterError(f"--tracks: {args.recording} holds no tracker TLVs (TI's people-tracking demos "
+                                 "send them); nothing to write")
+        return None
+    from .tracker_tlv import read_tracker_recording
+    from .uart import read_recording
+
+    tracked = read_tracker_recording(read_recording(args.recording, cfg))
+    if tracked is None and args.tracks:
+        raise ParameterError(f"--tracks: {args.recording} holds no tracker TLVs; nothing to write")
+    return tracked
+
+
+def _write_chip_tracks(args, tracked, points_prov, summary) -> None:
+    from fmcw.tracking import save_tracks
+    from fmcw.tracking.files import tracks_provenance
+
+    n_points = sum(len(c) for c in tracked.clouds)
+    summary["n_points"] = n_points
+    summary["tracker"] = {"demo": tracked.demo, "n_frames": len(tracked.frames),
+                          "n_targets": int(sum(len(f.tracks) for f in tracked.frames)),
+                          "target_ids": sorted({int(i) for f in tracked.frames for i in f.tracks["id"]}),
+                          "frames_without_point_index": tracked.n_index_unmatched,
+                          "target_heights": tracked.n_heights, "frames_with_presence": tracked.presence_frames,
+                          "tracks_output": str(args.tracks) if args.tracks else None}
+    if args.tracks:
+        prov = tracks_provenance(None, None, points_prov, producer="fmcw board parse", on_chip=tracked.demo)
+        save_tracks(args.tracks, tracked.frames, prov)
+
+
 def _board_parse(args) -> int:
     from fmcw.atomicio import check_output_path
     from fmcw.untrusted import regular_file
@@ -202,6 +237,8 @@ def _board_parse(args) -> int:
     from .uart import parse_recording
 
     check_output_path(args.output, what="-o")  # before reading: a bad -o is refused at once
+    if args.tracks:
+        check_output_path(args.tracks, what="--tracks")
     cfg = None
     if args.cfg:
         regular_file(args.cfg, what="profile")
@@ -211,8 +248,11 @@ def _board_parse(args) -> int:
     recording = {"sdk_version": summary["sdk_version"], "platform": summary["platform"],
                  "first_frame_number": summary["first_frame_number"],
                  "last_frame_number": summary["last_frame_number"]}
-    write_onchip_points(args.output, rec.clouds, cfg, source=args.recording, producer="fmcw board parse",
-                        recording=recording)
+    tracked = _chip_tracks(args, cfg, rec)
+    prov = write_onchip_points(args.output, tracked.clouds if tracked else rec.clouds, cfg, source=args.recording,
+                               producer="fmcw board parse", recording=recording)
+    if tracked:
+        _write_chip_tracks(args, tracked, prov, summary)
     summary["output"] = str(args.output)
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -224,6 +264,12 @@ def _board_parse(args) -> int:
           f"{summary['frames_missing']} frames missing")
     for key, texts in summary["sources"].items():
         print(f"  {key}: {'; '.join(texts)}")
+    t = summary.get("tracker")
+    if t:
+        where = f"written to {t['tracks_output']}" if t["tracks_output"] else "--tracks TRACKS.npz writes them"
+        print(f"  the chip's tracker ({t['demo']}): {t['n_targets']} target reports of ids {t['target_ids']} over "
+              f"{t['n_frames']} frames ({where}); {t['frames_without_point_index']} frames without a fitting point "
+              "index")
     return 0
 
 
@@ -449,6 +495,9 @@ def register(sub) -> None:
     p.add_argument("--require-velocity", action="store_true",
                    help="refuse instead of writing NaN velocities when they cannot be known")
     p.add_argument("-o", "--output", required=True, help="POINTS.npz")
+    p.add_argument("--tracks", metavar="TRACKS.npz",
+                   help="also write the chip's tracks (TI's People Counting / 3D People Tracking TLVs) in fmcw "
+                        "track's layout")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     add_limit_options(p, ("max_points", "max_frames"))
     p.set_defaults(func=_board_parse)

@@ -94,6 +94,7 @@ from fmcw.errors import CaptureError, ConfigError, FmcwError, HardwareError, Par
 from fmcw.pointcloud import POINT_DTYPE, PointCloud
 
 from .board import port_errors
+from .tracker_tlv import claimed_tlvs
 
 __all__ = [
     "MAGIC_WORD",
@@ -535,9 +536,12 @@ def _decode(buf, hs, fields, items, cfg, sdk, timestamp_s) -> UartFrame:
                azimuth_heatmap=None, azimuth_elevation_heatmap=None, range_doppler_heatmap=None)
     unknown = {}
     raw_heatmaps = {}
+    claimed = claimed_tlvs(items)  # TI's people-tracking demos' TLVs: kept raw, decoded by hw.tracker_tlv
     for tlv_type, start, length in items:
         value = buf[start:start + length]
-        if tlv_type == TLV.DETECTED_POINTS:
+        if tlv_type in claimed:
+            unknown[tlv_type] = bytes(value)
+        elif tlv_type == TLV.DETECTED_POINTS:
             if sdk >= 3:
                 if length % _POINT3.itemsize:
                     raise UartPacketError(f"detected-points TLV length {length} is not a multiple of {_POINT3.itemsize}")

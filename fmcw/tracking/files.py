@@ -46,13 +46,20 @@ TRACKS_FORMAT = "fmcw-tracks"
 
 
 def tracks_provenance(params, sensor_position_m, points_provenance, *, producer="fmcw track",
-                      r2_points_provenance=None) -> dict:
-    """The provenance record of a TRACKS.npz."""
+                      r2_points_provenance=None, on_chip: str | None = None) -> dict:
+    """The provenance record of a TRACKS.npz.
+
+    ``params`` is the :class:`~fmcw.tracking.TrackerParams` of the toolkit's
+    tracker, or None with ``on_chip`` naming the TI demo whose tracker made
+    the tracks (``fmcw board parse``); ``sensor_position_m`` may then be None.
+    """
     from ..provenance import _version
 
-    return {"format": TRACKS_FORMAT, "version": 1, "producer": producer, "tracker": params.to_json_dict(),
-            "sensor_position_m": [float(v) for v in sensor_position_m], "points": points_provenance,
-            "r2_points": r2_points_provenance, "toolkit_version": _version()}
+    tracker = params.to_json_dict() if params is not None else {"on_chip": on_chip}
+    sensor = None if sensor_position_m is None else [float(v) for v in sensor_position_m]
+    return {"format": TRACKS_FORMAT, "version": 1, "producer": producer, "tracker": tracker,
+            "sensor_position_m": sensor, "points": points_provenance, "r2_points": r2_points_provenance,
+            "toolkit_version": _version()}
 
 
 def save_tracks(path, frames, provenance: dict, *, r2_point_track=None) -> None:
