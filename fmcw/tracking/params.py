@@ -146,7 +146,7 @@ class TrackerParams:
     gating_limits: tuple = (1.2, 1.2, 2.0, 0.0)
     allocation_snr_db: float = 30.0
     allocation_velocity_mps: float = 0.1
-    allocation_min_points: int = 4
+    allocation_min_points: int = 3
     allocation_max_distance_m: float = 0.6
     allocation_max_velocity_delta_mps: float = 2.0
     allocation_min_separation_m: float = 0.6

@@ -74,3 +74,51 @@ def test_one_skeleton_per_track_equals_the_single_person_path(tmp_path, capsys, 
     assert main(["pose", "predict", str(model), str(other), "--tracks", str(tracks), "-o", str(out), "--force"]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("fmcw: error:")]
     assert len(err) == 1 and "another chirp profile" in err[0]
+
+
+@pytest.mark.timeout(300)
+def test_two_radar_model_gets_each_persons_r2_points_by_depth(tmp_path, capsys, moving_recording):
+    from pose.data.recorded import save_recording
+
+    rng = np.random.default_rng(5)
+    r1 = moving_recording(tmp_path / "r1.npz", n=40, seed=3)
+    r2 = [PointCloud.from_fields(frame=c.frame, timestamp_s=c.timestamp_s, x_m=np.zeros(len(c)),
+                                 y_m=c.points["y_m"], z_m=c.points["z_m"] + rng.normal(scale=0.05, size=len(c)),
+                                 rcs_db=c.points["rcs_db"], velocity_mps=c.points["velocity_mps"]) for c in r1]
+    with np.load(tmp_path / "r1.npz", allow_pickle=False) as z:
+        joints, stamps = z["skeleton_joints_m"], z["skeleton_timestamp_s"]
+    both = tmp_path / "both.npz"
+    save_recording(both, r1, joints, stamps, clouds_r2=r2, subject=1)
+    model = tmp_path / "m2.pt"
+    assert main(["pose", "train", "--data", str(both), "--model", "mmpose", "--epochs", "1", "--seed", "1",
+                 "--quiet", "-o", str(model)]) == 0
+    clouds, prov = _two_people()
+    # R-2: each person's points at their depth and a height of their own (x unknown to R-2)
+    r2_people = []
+    for c in clouds:
+        p = c.points.copy()
+        p["x_m"] = 0.0
+        p["z_m"] = np.repeat([0.8, 1.5], 15)
+        r2_people.append(PointCloud(p, c.frame, c.timestamp_s))
+    pts, pts2 = tmp_path / "pts.npz", tmp_path / "pts2.npz"
+    save_npz(pts, clouds, provenance=prov)
+    prov2 = dict(prov, mounting=dict(prov["mounting"], roll_deg=-90.0))
+    save_npz(pts2, r2_people, provenance=prov2)
+    tracks = tmp_path / "tracks.npz"
+    assert main(["track", str(pts), "--r2", str(pts2), "-o", str(tracks), "--quiet"]) == 0
+    out = tmp_path / "people.npz"
+    capsys.readouterr()
+    assert main(["pose", "predict", str(model), str(pts), "--r2", str(pts2), "--tracks", str(tracks), "-o", str(out),
+                 "--force"]) == 0
+    with np.load(out) as z:
+        ids, frames = z["track_id"], z["frame_index"]
+    assert len(set(ids.tolist())) == 2
+    # the people are 1.5 m apart in depth at frame 0 and 0.5 m apart at the end: R-2's points split by depth
+    from pose.data.recorded import load_points
+    from pose.people import split_by_track
+
+    c1, c2, index, _ = load_points(pts, power_field="rcs_db", r2_path=pts2)
+    person, person_r2, rows = split_by_track(c1, c2, index, load_tracks(tracks))
+    first = np.flatnonzero(rows["frame_index"] == 5)
+    heights = sorted(float(np.median(person_r2.frame(int(i))[:, 2])) for i in first)
+    assert heights == pytest.approx([0.8, 1.5])
