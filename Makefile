@@ -29,7 +29,8 @@ test: $(STAMP)
 # paper's set-up) through the radar chain to point clouds and pictures, then
 # skeletons predicted from those clouds by mm-Pose trained on the simulated
 # dataset (generated once, cached), scored against the simulator's ground
-# truth; and the same network trained and scored on real MARS recordings.
+# truth; two people tracked (fmcw track) with one skeleton each (pose predict --tracks); and the same
+# network trained and scored on real MARS recordings.
 demo: $(STAMP)
 	@mkdir -p $(DEMO)
 	$(FMCW) config show
@@ -43,6 +44,13 @@ demo: $(STAMP)
 	$(FMCW) pose train --data sim --parts train --epochs 5 --seed 0 -o $(DEMO)/mmpose_sim.pt
 	$(FMCW) pose predict $(DEMO)/mmpose_sim.pt $(DEMO)/r1_points.npz --r2 $(DEMO)/r2_points.npz \
 		--truth $(DEMO)/sim/skeleton.npz --figure $(DEMO)/sim_skeletons.png -o $(DEMO)/sim_skeletons.npz
+	$(FMCW) simulate --scene crowd --people 2 --frames 40 --seed 2 --scatterers 300 -o $(DEMO)/crowd
+	$(FMCW) process $(DEMO)/crowd/R-1/adc_data.bin --position-m 0,0,1 --no-peak-grouping -o $(DEMO)/crowd_r1.npz
+	$(FMCW) process $(DEMO)/crowd/R-2/adc_data.bin --position-m 0,0,1 --roll-deg -90 --no-peak-grouping \
+		-o $(DEMO)/crowd_r2.npz
+	$(FMCW) track $(DEMO)/crowd_r1.npz --r2 $(DEMO)/crowd_r2.npz --truth $(DEMO)/crowd -o $(DEMO)/crowd_tracks.npz
+	$(FMCW) pose predict $(DEMO)/mmpose_sim.pt $(DEMO)/crowd_r1.npz --r2 $(DEMO)/crowd_r2.npz \
+		--tracks $(DEMO)/crowd_tracks.npz --truth $(DEMO)/crowd/skeleton.npz -o $(DEMO)/crowd_skeletons.npz
 	$(FMCW) data path mars >/dev/null 2>&1 || $(FMCW) data fetch mars
 	$(FMCW) pose train --data mars --parts validate --epochs 5 --seed 0 -o $(DEMO)/mmpose_mars.pt
 	$(FMCW) pose evaluate $(DEMO)/mmpose_mars.pt --data mars --parts test --figures $(DEMO)/figures --json
