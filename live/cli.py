@@ -82,6 +82,8 @@ def register(sub) -> None:
     p.add_argument("--r1-udp-port", type=int, default=4098)
     p.add_argument("--r2-udp-port", type=int, default=4099)
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
+    p.add_argument("--tracks", action="store_true", help="track the people in R-1's clouds (fmcw.tracking) and "
+                                                         "draw each track with its id")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_handler)
 
@@ -160,10 +162,23 @@ def page_setup(source) -> dict:
             "extent_m": {"x": [-2.5, 2.5], "y": [-0.5, 5.0], "z": [-0.5, 2.5]}, "raw": bool(source.raw)}
 
 
+def _tracker(args, source):
+    """A group tracker of R-1's world-axes clouds for ``--tracks`` (None without it)."""
+    if not args.tracks:
+        return None
+    from fmcw.tracking import GroupTracker, TrackerParams
+
+    period = getattr(source.cfg, "frame_period_s", None) if source.cfg is not None else None
+    params = TrackerParams(frame_period_s=period) if period else TrackerParams()
+    return GroupTracker(params, sensor_position_m=source.mountings["R-1"].position_m)
+
+
 def _message(session, sk, every_metrics):
     msg = {"frame": sk["frame"], "t": sk["timestamp_s"],
            "r1": sk["r1"][:, :3].round(3).tolist(), "r2": sk["r2"][:, :3].round(3).tolist(),
            "joints": sk["joints_m"].round(3).tolist()}
+    if "tracks" in sk:
+        msg["tracks"] = [[t[0]] + [round(v, 3) for v in t[1:]] for t in sk["tracks"]]
     rd = session.rd_map
     if rd is not None:
         msg["rd"] = {"shape": list(rd.shape), "data": base64.b64encode(rd.tobytes()).decode("ascii")}
@@ -213,7 +228,7 @@ def _handler(args) -> int:
     counter = [0]
     power_field = args.power_field or (model.info.get("provenance") or {}).get("power_field") or DEFAULT_POWER_FIELD
     session = LiveSession(source, model, predict, tolerance_s=args.tolerance_s, queue_frames=args.queue_frames,
-                          power_field=power_field, recorder=recorder)
+                          power_field=power_field, recorder=recorder, tracker=_tracker(args, source))
     if not args.no_web:
         server = LiveServer(args.host, args.port, setup=page_setup(source), metrics=session.metrics).start()
 

@@ -75,10 +75,14 @@ class LiveSession:
         Called with every :class:`Skeleton` (from the pose thread; keep it short).
     recorder : live.record.Recorder, optional
         Gets every incoming frame and every skeleton.
+    tracker : fmcw.tracking.GroupTracker, optional
+        Tracks the people in R-1's world-axes clouds; each output then has ``tracks``
+        (``[[id, x_m, y_m, z_m], ...]`` of the active tracks).
     """
 
     def __init__(self, source, model, predict, *, tolerance_s: float = 0.025, queue_frames: int = 4,
-                 power_field: str = DEFAULT_POWER_FIELD, chain_options=None, on_output=None, recorder=None):
+                 power_field: str = DEFAULT_POWER_FIELD, chain_options=None, on_output=None, recorder=None,
+                 tracker=None):
         if model.encoder is None:
             raise ParameterError("the live view needs an image model (mm-Pose), not the mean-pose baseline")
         if source.raw and source.cfg is None:
@@ -89,6 +93,7 @@ class LiveSession:
         self.power_field = power_field
         self.on_output = on_output
         self.recorder = recorder
+        self.tracker = tracker
         self.associator = Associator(tolerance_s)
         self.queues = {"in_R-1": DropOldestQueue(queue_frames, "in_R-1"),
                        "in_R-2": DropOldestQueue(queue_frames, "in_R-2"),
@@ -242,6 +247,9 @@ class LiveSession:
             self.frames_out += 1
             sk = Skeleton(frame=int(f1.frame), timestamp_s=float(f1.timestamp_s), joints_m=joints,
                           r1=p1[:, :4], r2=p2[:, :4])
+            if self.tracker is not None:
+                a = self.tracker.step(c1).active
+                sk["tracks"] = [[int(t["id"]), float(t["x_m"]), float(t["y_m"]), float(t["z_m"])] for t in a]
             if self.recorder is not None:
                 self.recorder.skeleton(sk)
             if self.on_output is not None:

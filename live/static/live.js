@@ -51,6 +51,17 @@ function drawSkeleton(v, joints, i, j) {
   for (const q of joints) c.fillRect(v.px(q[i]) - 3, v.py(q[j]) - 3, 6, 6);
 }
 
+// tracks: [[id, x, y, z], ...] of fmcw live --tracks, a ring and the id at each person
+function drawTracks(v, tracks, i, j) {
+  if (!tracks) return;
+  const c = v.ctx; c.strokeStyle = "#ffff00"; c.fillStyle = "#ffff00"; c.lineWidth = 2;
+  for (const t of tracks) {
+    const h = v.px(t[1 + i]), w = v.py(t[1 + j]);
+    c.beginPath(); c.arc(h, w, 0.3 * v.s, 0, 2 * Math.PI); c.stroke();
+    c.fillText(`#${t[0]}`, h + 0.3 * v.s + 3, w - 3);
+  }
+}
+
 function drawRd(msg) {
   const cv = document.getElementById("rd"), c = cv.getContext("2d");
   if (!msg.rd) { c.fillStyle = "#000"; c.fillRect(0, 0, cv.width, cv.height); c.fillStyle = "#666";
@@ -87,10 +98,12 @@ function draw() {
   clear(top, e.x, e.y); drawRadars(top, 0, 1, "fov_azimuth_deg");
   drawPoints(top, msg.r1, 0, 1, COLORS.r1); drawPoints(top, msg.r2, 0, 1, COLORS.r2);
   if (msg.joints) drawSkeleton(top, msg.joints, 0, 1);
+  drawTracks(top, msg.tracks, 0, 1);
   const side = view(document.getElementById("side"), e.y, e.z);
   clear(side, e.y, e.z); drawRadars(side, 1, 2, "fov_elevation_deg");
   drawPoints(side, msg.r1, 1, 2, COLORS.r1); drawPoints(side, msg.r2, 1, 2, COLORS.r2);
   if (msg.joints) drawSkeleton(side, msg.joints, 1, 2);
+  drawTracks(side, msg.tracks, 1, 2);
   drawRd(msg); drawStats(msg.metrics);
   window.liveFrames = ++frames;
 }
