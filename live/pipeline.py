@@ -77,7 +77,8 @@ class LiveSession:
         Gets every incoming frame and every skeleton.
     tracker : fmcw.tracking.GroupTracker, optional
         Tracks the people in R-1's world-axes clouds; each output then has ``tracks``
-        (``[[id, x_m, y_m, z_m], ...]`` of the active tracks).
+        (``[[id, x_m, y_m, z_m], ...]`` of the active tracks). Without one, a replayed
+        people-tracking demo's recording gives the chip's own tracks there.
     """
 
     def __init__(self, source, model, predict, *, tolerance_s: float = 0.025, queue_frames: int = 4,
@@ -247,8 +248,11 @@ class LiveSession:
             self.frames_out += 1
             sk = Skeleton(frame=int(f1.frame), timestamp_s=float(f1.timestamp_s), joints_m=joints,
                           r1=p1[:, :4], r2=p2[:, :4])
-            if self.tracker is not None:
-                a = self.tracker.step(c1).active
+            chip = getattr(self.source, "chip_tracks", {}).get("R-1")
+            a = self.tracker.step(c1).active if self.tracker is not None else None
+            if a is None and chip is not None and int(f1.frame) in chip:  # the chip's own tracker (TI TLVs)
+                a = chip[int(f1.frame)].active
+            if a is not None:
                 sk["tracks"] = [[int(t["id"]), float(t["x_m"]), float(t["y_m"]), float(t["z_m"])] for t in a]
             if self.recorder is not None:
                 self.recorder.skeleton(sk)

@@ -533,6 +533,7 @@ class ReplaySource(Source):
         p = Path(path)
         super().__init__(None, mountings)
         self.path, self.speed, self.loop = p, float(speed), bool(loop)
+        self.chip_tracks = {}  # radar -> {frame: fmcw.tracking.TrackFrame} of a people-tracking demo's .dat
         Pacer(self.speed, self._stop)  # validates speed
         self._streams = {}
         if p.is_dir() and (p / "live.json").is_file():
@@ -576,9 +577,17 @@ class ReplaySource(Source):
                 raise ParameterError(f"--replay {p}: a data-port recording is one radar; give R-2's with --replay-r2")
             self.cfg = load_config(cfg)
             for radar, q in (("R-1", p), ("R-2", Path(r2_path))):
-                rec = parse_recording(q, self.cfg)
+                clouds = parse_recording(q, self.cfg).clouds
+                if not any(len(c) for c in clouds):  # a people-tracking demo's: points and tracks in its TLVs
+                    from hw.tracker_tlv import read_tracker_recording
+                    from hw.uart import read_recording
+
+                    chip = read_tracker_recording(read_recording(q, self.cfg))
+                    if chip is not None:
+                        clouds = chip.clouds
+                        self.chip_tracks[radar] = {f.frame: f for f in chip.frames}
                 self._streams[radar] = [("cloud", int(c.frame), self._dat_time(c, k), c)
-                                        for k, c in enumerate(rec.clouds)]
+                                        for k, c in enumerate(clouds)]
         else:
             raise ParameterError(f"--replay {p}: not a live recording folder (live.json), a fmcw simulate folder "
                                  "(scene.json), a point NPZ or a .dat data-port recording")

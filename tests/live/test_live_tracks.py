@@ -47,3 +47,33 @@ def test_replay_with_a_tracker_gives_each_person_an_id(tiny_model_path, tmp_path
     for _tid, x, y, _z in last:
         assert min(np.hypot(x - a, y - b) for a, b in truth) < 0.15
     assert _message(s, out[-1], False)["tracks"][0][0] == last[0][0]
+
+
+def test_replay_of_a_people_tracking_recording_gives_the_chips_tracks(tiny_model_path, tmp_path):
+    from fmcw.tracking import TRACK_DTYPE
+    from hw.tracker_tlv import tracker_tlvs
+    from hw.uart import build_packet
+    from pose.checkpoint import load_checkpoint
+
+    for name in ("r1.dat", "r2.dat"):
+        blob = b""
+        for k in range(12):
+            cloud = PointCloud.from_fields(range_m=np.full(8, 3.0), azimuth_rad=np.linspace(-0.1, 0.1, 8),
+                                           velocity_mps=np.full(8, 0.5), snr_db=np.full(8, 20.0))
+            targets = np.zeros(1, TRACK_DTYPE)
+            targets["id"], targets["x_m"], targets["y_m"], targets["z_m"] = 4, 0.1, 3.0, 1.2
+            blob += build_packet(k + 1, None, platform=0xA6843,
+                                 extra_tlvs=tracker_tlvs("3d-people-tracking", cloud, targets, np.full(8, 4)))
+        (tmp_path / name).write_bytes(blob)
+    src = ReplaySource(tmp_path / "r1.dat", r2_path=tmp_path / "r2.dat", speed=20.0)
+    assert sorted(src.chip_tracks) == ["R-1", "R-2"]
+    model = load_checkpoint(tiny_model_path)
+    out = []
+    s = LiveSession(src, model, build_backend("eager", model.net, model.encoder.input_shape), on_output=out.append,
+                    queue_frames=64)
+    s.start()
+    s.run(30.0)
+    s.stop()
+    assert len(out) == 12 and all(len(o["r1"]) == 8 for o in out)
+    (track,) = out[5]["tracks"]
+    assert track[0] == 4 and np.allclose(track[1:], [0.1, 3.0, 1.2], atol=1e-6)
