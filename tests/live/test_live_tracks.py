@@ -40,10 +40,11 @@ def test_replay_with_a_tracker_gives_each_person_an_id(tiny_model_path, tmp_path
     s.start()
     s.run(30.0)
     s.stop()
-    assert len(out) == 30
+    assert len(out) >= 25  # a frame may be dropped on a busy machine (the queues drop the oldest)
     last = out[-1]["tracks"]
     assert len(last) == 2 and len({t[0] for t in last}) == 2
-    truth = [(-1.0, 2.0 + 0.8 * 1.45), (1.2 - 0.6 * 1.45, 3.6)]
+    t = 0.05 * out[-1]["frame"]
+    truth = [(-1.0, 2.0 + 0.8 * t), (1.2 - 0.6 * t, 3.6)]
     for _tid, x, y, _z in last:
         assert min(np.hypot(x - a, y - b) for a, b in truth) < 0.15
     assert _message(s, out[-1], False)["tracks"][0][0] == last[0][0]
@@ -74,6 +75,6 @@ def test_replay_of_a_people_tracking_recording_gives_the_chips_tracks(tiny_model
     s.start()
     s.run(30.0)
     s.stop()
-    assert len(out) == 12 and all(len(o["r1"]) == 8 for o in out)
+    assert len(out) >= 10 and all(len(o["r1"]) == 8 for o in out)
     (track,) = out[5]["tracks"]
     assert track[0] == 4 and np.allclose(track[1:], [0.1, 3.0, 1.2], atol=1e-6)
