@@ -91,8 +91,9 @@ def match_tracks_to_people(track_xy, frame_index, joints_all, max_distance_m: fl
         if not 0 <= f < joints_all.shape[0]:
             continue
         d = np.linalg.norm(joints_all[f, :, 1, :2] - xy, axis=1)
-        if d.size and np.nanmin(d) <= max_distance_m:
-            out[i] = int(np.nanargmin(d))
+        d = np.where(np.isfinite(d), d, np.inf)  # NaN: a person absent from the ground truth of that frame
+        if d.size and d.min() <= max_distance_m:
+            out[i] = int(np.argmin(d))
     return out
 
 
