@@ -32,7 +32,8 @@ KINDS = ("missing", "wrong-kind", "empty", "folder")
 #: Options that name an input file when a command has no positional input.
 OPTIONAL_INPUTS = ("cfg", "model", "points")
 #: Commands that read no user file and need no hardware: nothing to get wrong.
-NO_INPUT = {("data", "list"), ("board", "list"), ("bench", "all"), ("bench", "capture"), ("bench", "archive")}
+NO_INPUT = {("data", "list"), ("board", "list"), ("bench", "all"), ("bench", "capture"), ("bench", "archive"),
+            ("bench", "track")}
 #: Commands run as a child process (they start servers or workers), with this timeout in seconds.
 CHILD = {"bench": 120, "emulate": 60}
 NO_SUCH_SERIAL = "/dev/fmcw-no-such-serial-device"
