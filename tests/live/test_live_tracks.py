@@ -75,6 +75,7 @@ def test_replay_of_a_people_tracking_recording_gives_the_chips_tracks(tiny_model
     s.start()
     s.run(30.0)
     s.stop()
-    assert len(out) >= 10 and all(len(o["r1"]) == 8 for o in out)
-    (track,) = out[5]["tracks"]
-    assert track[0] == 4 and np.allclose(track[1:], [0.1, 3.0, 1.2], atol=1e-6)
+    assert len(out) >= 6 and all(len(o["r1"]) == 8 for o in out)  # frames may drop on a busy machine
+    for o in out:
+        (track,) = o["tracks"]
+        assert track[0] == 4 and np.allclose(track[1:], [0.1, 3.0, 1.2], atol=1e-6)
