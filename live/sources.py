@@ -553,7 +553,7 @@ class ReplaySource(Source):
             self.raw = True
             starts = np.asarray(side.get("frames", {}).get("frame_start_s", []), np.float64)
             for radar in ("R-1", "R-2"):
-                caps = [f for f in sorted((p / radar).glob("adc_data*")) if f.suffix in (".bin", ".pkt", ".pcap")]
+                caps = [f for f in sorted((p / radar).glob("adc_data*")) if f.suffix in (".bin", ".pkt", ".pcap", ".fmcwz")]
                 if not caps:
                     raise CaptureError(f"{p / radar}: no capture (adc_data*.bin/.pkt/.pcap) of {radar}")
                 cap = open_capture(caps[0], self.cfg)

@@ -37,7 +37,7 @@ ENGINES = ("dask", "serial")
 #: Thread counts of the numeric libraries in Dask workers: one core per worker process.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "NUMBA_NUM_THREADS": "1"}
-_CAPTURE_SUFFIXES = (".bin", ".pkt", ".pcap", ".pcapng")
+_CAPTURE_SUFFIXES = (".bin", ".pkt", ".pcap", ".pcapng", ".fmcwz")
 _STUDIO_PART = re.compile(r"^(?P<stem>.+)_(?P<n>\d+)\.bin$")
 _CLI_PART = re.compile(r"^(?P<stem>.+)_Raw_(?P<n>\d+)\.bin$")
 
@@ -89,7 +89,7 @@ def _is_later_part(p: Path) -> bool:
 def find_captures(sources) -> list:
     """The captures named by ``sources``: files as they are, folders searched (recursively) for captures.
 
-    In a folder, files ending in ``.bin``, ``.pkt``, ``.pcap``, ``.pcapng``
+    In a folder, files ending in ``.bin``, ``.pkt``, ``.pcap``, ``.pcapng``, ``.fmcwz``
     are captures, except later parts of split captures (``adc_data_1.bin``,
     ``*_Raw_1.bin``) and hidden files. Returns absolute paths, sorted, each once.
 
@@ -106,7 +106,7 @@ def find_captures(sources) -> list:
                       and not any(part.startswith(".") for part in q.relative_to(p).parts)
                       and not _is_later_part(q)]
             if not inside:
-                raise ParameterError(f"SRC {s}: a folder without captures (*.bin, *.pkt, *.pcap, *.pcapng)")
+                raise ParameterError(f"SRC {s}: a folder without captures (*.bin, *.pkt, *.pcap, *.pcapng, *.fmcwz)")
             found += inside
         elif p.exists():
             found.append(p)

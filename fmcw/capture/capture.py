@@ -35,6 +35,7 @@ import numpy as np
 
 from ..errors import CaptureError, ParameterError
 from ..limits import LimitError, check_limit, current_limits
+from .compressed import CompressedStream, CompressedWriter, is_compressed
 from .files import CLI_NAME, DEFAULT_MAX_FILE_BYTES, RawWriter, cli_paths, studio_paths
 from .index import DEFAULT_MAX_GAP_BYTES, RunBuilder, resolve
 from .layout import DEFAULT_DEVICE, FrameLayout, LaneLayout, device_lanes, normalize_iq_order
@@ -55,10 +56,10 @@ __all__ = [
 ]
 
 #: Capture formats.
-FORMATS = ("studio", "cli", "packets", "pcap")
+FORMATS = ("studio", "cli", "packets", "pcap", "compressed")
 _FORMAT_ALIASES = {"studio": "studio", "adc_data": "studio", "bin": "studio", "raw": "studio",
                    "cli": "cli", "dca1000": "cli", "packets": "packets", "packet-log": "packets",
-                   "pcap": "pcap", "pcapng": "pcap"}
+                   "pcap": "pcap", "pcapng": "pcap", "compressed": "compressed", "fmcwz": "compressed"}
 _LE_INT16 = np.dtype("<i2")
 #: Frames larger than this are read and decoded in blocks of loops of about this size.
 _READ_BLOCK_BYTES = 8 << 20
@@ -111,7 +112,8 @@ class CaptureFrame:
 def detect_format(path) -> str:
     """Capture format of a file from its content and name.
 
-    pcap/pcapng by magic number, packet logs by their magic, CLI files by the
+    pcap/pcapng by magic number, packet logs and compressed captures
+    (:mod:`fmcw.capture.compressed`) by their magic, CLI files by the
     ``_Raw_<n>.bin`` name, anything else is a Studio ``adc_data.bin``.
 
     Raises
@@ -136,6 +138,8 @@ def detect_format(path) -> str:
         return "pcap"
     if head == PACKET_LOG_MAGIC:
         return "packets"
+    if is_compressed(head):
+        return "compressed"
     if p.suffix.lower() in (".pcap", ".pcapng", ".cap"):
         raise CaptureError(f"{p}: named like a pcap file but has no pcap/pcapng header (first bytes {head.hex()})")
     if CLI_NAME.match(p.name):
@@ -169,7 +173,7 @@ def open_capture(path, cfg=None, format=None, iq_order=None, *, device=None, lan
         by name), or an explicit list of raw parts in stream order.
     cfg : RadarConfig or FrameLayout, optional
         Frame geometry. Without it only the flat sample stream is available.
-    format : {"studio", "cli", "packets", "pcap"}, optional
+    format : {"studio", "cli", "packets", "pcap", "compressed"}, optional
         Default: :func:`detect_format`.
     iq_order : {"i-first", "q-first"}, optional
         Overrides the config's sample-swap field (default i-first without a config).
@@ -227,7 +231,7 @@ def open_capture(path, cfg=None, format=None, iq_order=None, *, device=None, lan
         if not paths:
             raise CaptureError("no capture files given")
         fmt = normalize_format(format) if format is not None else detect_format(paths[0])
-        if fmt in ("packets", "pcap") and len(paths) != 1:
+        if fmt in ("packets", "pcap", "compressed") and len(paths) != 1:
             raise CaptureError(f"format {fmt!r} reads one file, got {len(paths)}")
         paths = [regular_capture_file(p) for p in paths]
     else:
@@ -238,6 +242,17 @@ def open_capture(path, cfg=None, format=None, iq_order=None, *, device=None, lan
             paths = cli_paths(path, split)
         else:
             paths = [regular_capture_file(path)]
+    if fmt == "compressed":
+        stream = CompressedStream(paths[0], limits=limits)
+        info = {"container": "fmcwz", "compressed": stream.summary(),
+                "warnings": [f"compressed block {d['block']} (frames {d['frames'][0]}-"
+                             f"{'end' if d['frames'][1] is None else d['frames'][1]}) is {d['why']}"
+                             for d in stream.damaged]}
+        try:
+            return Capture(stream, layout, lane, fmt, paths, info, None, max_gap_bytes, limits=limits)
+        except BaseException:
+            stream.close()
+            raise
     if fmt in ("studio", "cli"):
         stream = FileStream(paths)
         if stream.end == 0:
@@ -294,7 +309,7 @@ class Capture:
     Attributes
     ----------
     format : str
-        ``"studio"``, ``"cli"``, ``"packets"`` or ``"pcap"``.
+        ``"studio"``, ``"cli"``, ``"packets"``, ``"pcap"`` or ``"compressed"``.
     container : str
         ``"raw"``, ``"packets"``, ``"pcap"`` or ``"pcapng"``.
     paths : tuple of Path
@@ -685,6 +700,8 @@ class Capture:
         elif self.format == "packets":
             for key in ("records", "short_records", "truncated_records", "unparsed_bytes"):
                 out[key] = self.info.get(key)
+        elif self.format == "compressed":
+            out["compressed"] = self.info["compressed"]
         return out
 
     def close(self) -> None:
@@ -747,7 +764,7 @@ def write_capture(path, frames, cfg, format="studio", iq_order=None, *, device=N
         int16 ADC frames of the config's shape (or one array with a leading
         frame axis).
     cfg : RadarConfig or FrameLayout
-    format : {"studio", "cli", "packets", "pcap"}
+    format : {"studio", "cli", "packets", "pcap", "compressed"}
     iq_order : {"i-first", "q-first"}, optional
         Recorded I/Q order (default: the config's sample-swap field).
     device, lanes, lane_slots
@@ -773,6 +790,11 @@ def write_capture(path, frames, cfg, format="studio", iq_order=None, *, device=N
             for chunk in _frames_iter(frames, layout):
                 w.write(chunk)
         return list(w.paths)
+    if fmt == "compressed":
+        with CompressedWriter(path, layout.frame_bytes) as w:
+            for chunk in _frames_iter(frames, layout):
+                w.write(chunk)
+        return [Path(path)]
     pk = Packetizer(packet_bytes)
     with _packet_sink(path, fmt, container, linktype, port) as w:
         for chunk in _frames_iter(frames, layout):
@@ -791,6 +813,8 @@ def write_stream(path, data, format="studio", *, packet_bytes=DEFAULT_PACKET_BYT
     Unlike :func:`write_capture` the data need not be whole frames.
     """
     fmt = normalize_format(format)
+    if fmt == "compressed":
+        raise ParameterError("format = 'compressed' needs whole frames: use write_capture (blocks hold frames)")
     buf = memoryview(np.ascontiguousarray(data) if isinstance(data, np.ndarray) else data).cast("B")
     if fmt in ("studio", "cli"):
         with RawWriter(path, fmt, max_file_bytes) as w:

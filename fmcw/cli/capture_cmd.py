@@ -17,6 +17,11 @@ the registry's for a registered file. With neither the command refuses (exit
 2) and names the profile it needs; it also refuses a capture whose size does
 not fit the profile (no complete frame, or not the size its sidecar records).
 
+- ``fmcw capture compress FILE [--cfg CFG] -o OUT [--decompress]``: a
+  lossless compressed capture (:mod:`fmcw.capture.compressed`) with its
+  profile and sidecar; every reader takes OUT as a capture. ``--decompress``
+  restores the original bytes, checked against the sidecar's SHA-256.
+
 ``fmcw capture record`` comes from :func:`hw.cli.add_record_parser`, which
 :data:`fmcw.cli.commands.COMMANDS` adds under ``fmcw capture``.
 """
@@ -31,7 +36,7 @@ from .options import CAPTURE_LIMITS, add_limit_options, progress_bar
 
 __all__ = ["register", "parse_frames"]
 
-_FORMATS = ("studio", "cli", "packets", "pcap")
+_FORMATS = ("studio", "cli", "packets", "pcap", "compressed")
 _CFG_HELP = ("chirp profile (default: the capture's own, from its sidecar FILE.json or the dataset registry; "
              "without one the command refuses)")
 
@@ -71,6 +76,26 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT.npy", help="output .npy file")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=_export)
+
+    from ..capture.compressed import DEFAULT_LEVEL
+    from ..capture.compression import PREDICTIONS
+
+    p = csub.add_parser("compress", help="lossless compressed capture (and back with --decompress)",
+                        description="Write CAPTURE as a lossless compressed capture OUT (zigzag + byte shuffle + "
+                                    "zstd, frames decodable one at a time) with OUT.cfg and OUT.json; with "
+                                    "--decompress write the original raw bytes back, checked against the "
+                                    "sidecar's SHA-256.")
+    p.add_argument("file", metavar="CAPTURE", help="raw capture (Studio or DCA1000 CLI; any part of a split one)")
+    p.add_argument("--cfg", help=_CFG_HELP)
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output capture file")
+    p.add_argument("--decompress", action="store_true", help="CAPTURE is compressed: restore its raw bytes")
+    p.add_argument("--level", type=int, default=DEFAULT_LEVEL,
+                   help=f"zstd level, 1 to 22 (default {DEFAULT_LEVEL}: higher levels gain under 1 %% on radar data)")
+    p.add_argument("--predict", choices=PREDICTIONS, default="none",
+                   help="prediction before zigzag (default none: the README's measurements)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    add_limit_options(p, CAPTURE_LIMITS)
+    p.set_defaults(func=_compress)
 
 
 def parse_frames(text, n):
@@ -184,8 +209,11 @@ def _info(args) -> int:
     _warn_notes(prof)
     s["cfg"] = prof.source if prof is not None else "none (--flat: the sample stream only)"
     s["profile"] = prof.as_dict() if prof is not None else None
+    damage = _compressed_damage(s)
     if args.json:
         print(json.dumps(s, indent=2))
+        if damage is not None:
+            raise damage
         return 0
     rows = [
         ("format", f"{s['format']} ({s['container']})"),
@@ -206,12 +234,56 @@ def _info(args) -> int:
             ("out of order", s["out_of_order_packets"]),
             ("corrupt", s["corrupt_packets"]),
         ]
+    if s["format"] == "compressed":
+        c = s["compressed"]
+        rows += [("compression", f"{c['codec']} level {c['zstd_level']}: {c['compressed_bytes']} bytes, "
+                                 f"{c['ratio']}x, {c['blocks']} blocks of {c['frames_per_block']} frame(s)")]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"{k:<{width}}  {v}")
     for w in s["warnings"]:
         print(f"warning: {w}")
+    if damage is not None:
+        raise damage
     return 0
+
+
+def _compress(args) -> int:
+    import os
+
+    from ..capture.compression import compress_capture, decompress_capture
+
+    if not 1 <= args.level <= 22:
+        raise ParameterError(f"--level = {args.level} is outside the allowed range [1, 22]")
+    try:
+        total = os.path.getsize(args.file)
+    except OSError:
+        total = None
+    with progress_bar(total, "B", args.quiet) as bar:
+        if args.decompress:
+            got = decompress_capture(args.file, args.output, args.cfg, bar=bar)
+            msg = f"wrote {args.output}: {got['stream_bytes']} bytes, SHA-256 {got['sha256'][:16]}... as recorded"
+        else:
+            got = compress_capture(args.file, args.output, args.cfg, level=args.level, predict=args.predict, bar=bar)
+            msg = (f"wrote {args.output}: {got['original']['stream_bytes']} bytes in {got['compressed_bytes']} "
+                   f"({got['ratio']:.3f}x, {got['blocks']} blocks of {got['frames_per_block']} frame(s))")
+    if not args.quiet:
+        print(msg + f"; profile {args.output}.cfg, sidecar {args.output}.json", file=sys.stderr)
+    return 0
+
+
+def _compressed_damage(s):
+    """A CaptureError naming the damaged blocks of a compressed capture's summary (None when there are none)."""
+    from ..errors import CaptureError
+
+    damaged = (s.get("compressed") or {}).get("damaged_blocks") or []
+    if not damaged:
+        return None
+    parts = [f"block {d['block']} (frames {d['frames'][0]}-{'end' if d['frames'][1] is None else d['frames'][1]}) "
+             f"{d['why']}" for d in damaged[:5]]
+    more = f" and {len(damaged) - 5} more" if len(damaged) > 5 else ""
+    return CaptureError(f"{s['paths'][0]}: {len(damaged)} damaged compressed block(s): " + "; ".join(parts) + more
+                        + "; the other frames are readable")
 
 
 def _short_list(items, limit=12):

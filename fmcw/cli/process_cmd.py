@@ -34,7 +34,7 @@ from .options import CAPTURE_LIMITS, add_limit_options, progress_bar
 
 __all__ = ["register", "add_chain_options", "chain_options", "mounting_from_args"]
 
-_FORMATS = ("studio", "cli", "packets", "pcap")
+_FORMATS = ("studio", "cli", "packets", "pcap", "compressed")
 _KINDS = CAPTURE_KINDS
 _POINT_KINDS = KINDS
 

@@ -1,0 +1,520 @@
+"""Lossless compressed captures: the DCA1000 byte stream in independently decodable blocks.
+
+``fmcw capture compress`` writes one, and every reader takes it as a capture:
+:func:`fmcw.capture.detect_format` knows it by its magic header (never by its
+name), and :func:`fmcw.capture.open_capture` reads it through a
+:class:`CompressedStream`, so frame ``k`` decodes only the block that holds it.
+
+The codec (chosen by measurement, see the README): each int16 word ``x`` of a
+block, optionally minus a prediction (the block's mean chirp, or the word
+``lag`` words earlier), is mapped to ``zigzag(x) = (x << 1) ^ (x >> 15)``
+(small magnitudes become small unsigned numbers), the low bytes of all words
+are put before the high bytes (byte shuffle: the nearly constant high bytes
+become long runs), and the result is compressed with zstd (pyarrow's).
+All arithmetic wraps modulo 2**16, so every step is a bijection on any bytes.
+
+File layout (little-endian)::
+
+    file header, 64 bytes:
+      magic  b"\\x89FMCWZ\\r\\n"   version u16 (1)   header bytes u16 (64)
+      codec u16 (1: zigzag + byte shuffle + zstd)   zstd level i16
+      frame bytes u64 (of the profile)   frames per block u32
+      reserved to 64 bytes
+    block, repeated:
+      header, 40 bytes:
+        magic b"FZB1"   block number u32   raw bytes u64   payload bytes u64
+        period words u32 (mean-chirp prediction; 0: none)   lag words u16 (previous-sample
+        prediction; 0: none)   flags u8 (1: the raw bytes end in an odd byte)   that byte u8
+        CRC-32 of the raw bytes u32   CRC-32 of the 36 header bytes before it u32
+      payload: the mean chirp (period int16 words, when period > 0), then one zstd frame
+
+Every block but the last holds ``frames per block`` whole frames, so the
+stream position of block ``i`` is known even when blocks before it are
+damaged. A block whose header is damaged is skipped up to the next valid
+block header; a truncated last block and a block whose raw CRC-32 differs are
+reported with their frame range when read (:class:`CompressedBlockError`),
+and all other frames stay readable.
+
+Examples
+--------
+>>> import os, tempfile, numpy as np
+>>> rng = np.random.default_rng(0)
+>>> raw = rng.normal(0, 30, 3 * 4096).astype(np.int16).tobytes()
+>>> path = os.path.join(tempfile.mkdtemp(), "cap.fmcwz")
+>>> with CompressedWriter(path, frame_bytes=8192) as w:
+...     w.write(raw)
+>>> s = CompressedStream(path)
+>>> s.end == len(raw), bytes(s.read(8192, 16384)) == raw[8192:16384]
+(True, True)
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from ..errors import CaptureError, ParameterError
+from .streams import file_size, open_raw
+
+__all__ = [
+    "MAGIC",
+    "CODEC_NAME",
+    "DEFAULT_LEVEL",
+    "CompressedBlockError",
+    "CompressedWriter",
+    "CompressedStream",
+    "encode_block",
+    "decode_block",
+    "is_compressed",
+]
+
+#: First 8 bytes of a compressed capture.
+MAGIC = b"\x89FMCWZ\r\n"
+_BLOCK_MAGIC = b"FZB1"
+_VERSION = 1
+_CODEC_ZZ_SHUFFLE_ZSTD = 1
+#: Name of the codec in sidecars and summaries.
+CODEC_NAME = "zigzag+byteshuffle+zstd"
+#: zstd level: level 3 gains nothing on radar noise (README) and encodes slower.
+DEFAULT_LEVEL = 1
+#: A block holds whole frames, at least this many bytes where frames are small.
+MIN_BLOCK_BYTES = 256 << 10
+_FILE = struct.Struct("<8sHHHhQI")
+_FILE_BYTES = 64
+_BLOCK = struct.Struct("<4sIQQIHBBI")
+_BLOCK_BYTES = _BLOCK.size + 4
+_RESYNC_CHUNK = 1 << 20
+
+
+class CompressedBlockError(CaptureError):
+    """A compressed block that cannot be decoded (truncated, or its CRC-32 differs); names its frames."""
+
+
+def is_compressed(head: bytes) -> bool:
+    """Whether the first bytes of a file are a compressed capture's magic."""
+    return bytes(head[:len(MAGIC)]) == MAGIC
+
+
+# ------------------------------------------------------------------ kernels
+@njit(cache=True)
+def _encode_words(words, mean, lag, out):
+    """Prediction, zigzag and byte shuffle of int16 ``words`` into uint8 ``out`` (2 x words.size)."""
+    n = words.size
+    period = mean.size
+    for i in range(n):
+        x = np.int32(words[i])
+        if period > 0:
+            x -= np.int32(mean[i % period])
+        if lag > 0 and i >= lag:
+            x -= np.int32(words[i - lag])
+            if period > 0:
+                x += np.int32(mean[(i - lag) % period])
+        x = np.int32(np.int16(x & 0xFFFF))  # wrap to int16
+        z = ((x << 1) ^ (x >> 15)) & 0xFFFF
+        out[i] = np.uint8(z & 0xFF)
+        out[n + i] = np.uint8(z >> 8)
+
+
+@njit(cache=True)
+def _decode_words(src, mean, lag, out):
+    """Inverse of :func:`_encode_words`: uint8 ``src`` (2 x out.size) into int16 ``out``."""
+    n = out.size
+    period = mean.size
+    for i in range(n):
+        z = np.int32(src[i]) | (np.int32(src[n + i]) << 8)
+        x = (z >> 1) ^ (-(z & 1))
+        if lag > 0 and i >= lag:
+            x += np.int32(out[i - lag])
+            if period > 0:
+                x -= np.int32(mean[(i - lag) % period])
+        if period > 0:
+            x += np.int32(mean[i % period])
+        out[i] = np.int16(x & 0xFFFF)
+
+
+def _mean_chirp(words: np.ndarray, period: int) -> np.ndarray:
+    """int16 mean over the whole chirps of ``words`` at each of ``period`` positions (zeros if none)."""
+    n_chirps = words.size // period
+    if n_chirps == 0:
+        return np.zeros(period, np.int16)
+    m = words[:n_chirps * period].reshape(n_chirps, period).mean(axis=0, dtype=np.float64)
+    return np.clip(np.rint(m), -32768, 32767).astype(np.int16)
+
+
+def _zstd(level):
+    import pyarrow as pa
+
+    return pa.Codec("zstd", compression_level=int(level))
+
+
+def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec=None) -> tuple:
+    """Compress one block of raw ADC bytes.
+
+    Parameters
+    ----------
+    raw : bytes-like
+        The block's stream bytes (any length).
+    level : int
+        zstd level.
+    period_words : int
+        Mean-chirp prediction over chirps of this many int16 words (0: none).
+    lag_words : int
+        Previous-sample prediction from the word this far back (0: none).
+
+    Returns
+    -------
+    (payload, flags, tail_byte) : (bytes, int, int)
+    """
+    buf = np.frombuffer(memoryview(raw).cast("B"), np.uint8)
+    n_words = buf.size // 2
+    words = buf[:2 * n_words].view("<i2")
+    mean = _mean_chirp(words, int(period_words)) if period_words else np.zeros(0, np.int16)
+    shuffled = np.empty(2 * n_words, np.uint8)
+    _encode_words(words, mean, int(lag_words), shuffled)
+    codec = _zstd(level) if codec is None else codec
+    payload = mean.astype("<i2").tobytes() + codec.compress(shuffled, asbytes=True)
+    odd = buf.size % 2
+    return payload, odd, int(buf[-1]) if odd else 0
+
+
+def decode_block(payload, raw_bytes, *, period_words=0, lag_words=0, flags=0, tail_byte=0, out=None,
+                 codec=None) -> np.ndarray:
+    """Decode a block written by :func:`encode_block` into uint8 ``out`` (``raw_bytes`` long).
+
+    Raises
+    ------
+    ValueError
+        The payload does not decode to ``raw_bytes`` bytes.
+    """
+    import pyarrow as pa
+
+    out = np.empty(raw_bytes, np.uint8) if out is None else out
+    n_words = raw_bytes // 2
+    mb = 2 * int(period_words)
+    if len(payload) < mb:
+        raise ValueError(f"payload of {len(payload)} bytes is shorter than its mean chirp ({mb} bytes)")
+    mean = np.frombuffer(payload, "<i2", count=int(period_words)) if period_words else np.zeros(0, np.int16)
+    codec = _zstd(DEFAULT_LEVEL) if codec is None else codec
+    try:
+        shuffled = codec.decompress(memoryview(payload)[mb:], decompressed_size=2 * n_words, asbytes=False)
+    except (pa.ArrowException, OSError) as exc:
+        raise ValueError(f"zstd: {exc}") from None
+    if shuffled.size != 2 * n_words:
+        raise ValueError(f"zstd gave {shuffled.size} bytes, not {2 * n_words}")
+    _decode_words(np.frombuffer(shuffled, np.uint8), mean, int(lag_words), out[:2 * n_words].view("<i2"))
+    if flags & 1:
+        out[-1] = tail_byte
+    return out
+
+
+# ------------------------------------------------------------------ writing
+class CompressedWriter:
+    """Write a compressed capture from stream bytes given in any pieces.
+
+    Parameters
+    ----------
+    path : path-like or binary file object
+        Output (a file object is written to and not closed).
+    frame_bytes : int
+        Bytes of one frame of the capture's profile.
+    level, period_words, lag_words
+        See :func:`encode_block`.
+    block_frames : int, optional
+        Frames per block (default: one, or enough for :data:`MIN_BLOCK_BYTES`).
+    """
+
+    def __init__(self, path, frame_bytes, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, block_frames=None):
+        frame_bytes = int(frame_bytes)
+        if frame_bytes <= 0:
+            raise ParameterError(f"frame_bytes = {frame_bytes} must be > 0")
+        if block_frames is None:
+            block_frames = max(1, -(-MIN_BLOCK_BYTES // frame_bytes))
+        if int(block_frames) < 1:
+            raise ParameterError(f"block_frames = {block_frames} must be >= 1")
+        if not 0 <= int(lag_words) < 1 << 16:
+            raise ParameterError(f"lag_words = {lag_words} is outside the allowed range [0, 65535]")
+        self.frame_bytes = frame_bytes
+        self.block_frames = int(block_frames)
+        self.block_bytes = self.frame_bytes * self.block_frames
+        self.level = int(level)
+        self.period_words = int(period_words)
+        self.lag_words = int(lag_words)
+        self._codec = _zstd(self.level)
+        self._own = not hasattr(path, "write")
+        self._f = open(path, "wb") if self._own else path
+        self._pending = bytearray()
+        self.n_blocks = 0
+        self.raw_bytes = 0
+        self.written_bytes = _FILE_BYTES
+        self._f.write(_FILE.pack(MAGIC, _VERSION, _FILE_BYTES, _CODEC_ZZ_SHUFFLE_ZSTD, self.level, frame_bytes,
+                                 self.block_frames).ljust(_FILE_BYTES, b"\0"))
+
+    def write(self, data) -> None:
+        """Append stream bytes; every full block is compressed and written at once."""
+        mv = memoryview(data).cast("B")
+        bb = self.block_bytes
+        pos = 0
+        if self._pending:
+            take = min(len(mv), bb - len(self._pending))
+            self._pending += mv[:take]
+            pos = take
+            if len(self._pending) == bb:
+                self._block(self._pending)
+                self._pending = bytearray()
+        while len(mv) - pos >= bb:
+            self._block(mv[pos:pos + bb])
+            pos += bb
+        if pos < len(mv):
+            self._pending += mv[pos:]
+
+    def _block(self, raw) -> None:
+        payload, flags, tail = encode_block(raw, level=self.level, period_words=self.period_words,
+                                            lag_words=self.lag_words, codec=self._codec)
+        head = _BLOCK.pack(_BLOCK_MAGIC, self.n_blocks, len(raw), len(payload), self.period_words, self.lag_words,
+                           flags, tail, zlib.crc32(raw))
+        self._f.write(head + struct.pack("<I", zlib.crc32(head)))
+        self._f.write(payload)
+        self.n_blocks += 1
+        self.raw_bytes += len(raw)
+        self.written_bytes += _BLOCK_BYTES + len(payload)
+
+    def close(self) -> None:
+        """Write the last (partial) block; close the file if this writer opened it."""
+        if self._f is None:
+            return
+        if self._pending:
+            self._block(self._pending)
+            self._pending = bytearray()
+        if self._own:
+            self._f.close()
+        self._f = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *exc):
+        if exc_type is None:
+            self.close()
+        elif self._own and self._f is not None:
+            self._f.close()
+            self._f = None
+
+
+# ------------------------------------------------------------------ reading
+class CompressedStream:
+    """The stream bytes of a compressed capture, ``read(lo, hi)`` like the other streams.
+
+    Opening reads the file header and every block header (a seek and 40 bytes
+    each), never a payload; reading decodes only the blocks a range touches
+    and keeps the last one decoded.
+
+    Attributes
+    ----------
+    start, end : int
+        Stream positions (``end``: raw bytes of all blocks, damaged ones included).
+    frame_bytes, block_frames : int
+    n_blocks : int
+    compressed_bytes : int
+        File size.
+    damaged : list of dict
+        Blocks known to be damaged at open (header damage, truncation):
+        ``{"block", "frames": [first, last], "why"}``.
+    """
+
+    def __init__(self, path, limits=None):
+        from ..limits import check_limit
+
+        self.path = Path(path)
+        size = file_size(self.path)
+        self.compressed_bytes = size
+        self._file = open_raw(self.path)
+        try:
+            head = self._file.read(_FILE_BYTES)
+            if len(head) < _FILE_BYTES or not is_compressed(head):
+                raise CaptureError(f"{self.path}: not a compressed capture (no {MAGIC!r} header of "
+                                   f"{_FILE_BYTES} bytes)")
+            _, version, hbytes, codec, level, fb, bf = _FILE.unpack_from(head)
+            if version != _VERSION or hbytes != _FILE_BYTES or codec != _CODEC_ZZ_SHUFFLE_ZSTD:
+                raise CaptureError(f"{self.path}: compressed capture version {version}, codec {codec}: this toolkit "
+                                   f"reads version {_VERSION}, codec {_CODEC_ZZ_SHUFFLE_ZSTD}")
+            if fb <= 0 or bf <= 0:
+                raise CaptureError(f"{self.path}: header gives {fb} bytes per frame and {bf} frames per block")
+            check_limit("max_frame_bytes", fb * bf, limits=limits,
+                        what=f"{self.path}: one compressed block of {bf} frame(s) of {fb} bytes")
+            self.level = level
+            self.frame_bytes = int(fb)
+            self.block_frames = int(bf)
+            self.block_bytes = self.frame_bytes * self.block_frames
+            self._scan(size)
+        except BaseException:
+            self._file.close()
+            raise
+        self._cache_k = -1
+        self._cache = None
+        self._codec = _zstd(DEFAULT_LEVEL)
+
+    # -- index
+    def _header_at(self, off, size):
+        """The parsed block header at file offset ``off``, or None when none valid is there."""
+        self._file.seek(off)
+        b = self._file.read(_BLOCK_BYTES)
+        if len(b) < _BLOCK_BYTES or b[:4] != _BLOCK_MAGIC:
+            return None
+        if zlib.crc32(b[:_BLOCK.size]) != struct.unpack_from("<I", b, _BLOCK.size)[0]:
+            return None
+        fields = _BLOCK.unpack_from(b)
+        _, k, raw, payload, period, lag, flags, tail, crc = fields
+        if not 0 < raw <= self.block_bytes or 2 * period > payload or payload > 2 * raw + (1 << 16) + 2 * period:
+            return None
+        return k, raw, payload, period, lag, flags, tail, crc
+
+    def _resync(self, off, size):
+        """File offset of the next valid block header at or after ``off`` (None: none)."""
+        while off < size:
+            self._file.seek(off)
+            chunk = self._file.read(_RESYNC_CHUNK + _BLOCK_BYTES)
+            j = chunk.find(_BLOCK_MAGIC)
+            while j >= 0:
+                if self._header_at(off + j, size) is not None:
+                    return off + j
+                j = chunk.find(_BLOCK_MAGIC, j + 1)
+            off += _RESYNC_CHUNK
+        return None
+
+    def _scan(self, size):
+        rows = []  # block number, header offset, raw bytes, payload bytes, period, lag, flags, tail, crc
+        self.damaged = []
+        off = _FILE_BYTES
+        expect = 0
+        while off < size:
+            h = self._header_at(off, size)
+            if h is None:
+                nxt = self._resync(off + 1, size)
+                if nxt is None:
+                    if size - off >= _BLOCK_BYTES:
+                        self._note_lost(expect, None, f"unreadable from file byte {off} to the end")
+                    else:
+                        self._note_lost(expect, None, f"truncated: the file ends {size - off} bytes into its header")
+                    break
+                k = self._header_at(nxt, size)[0]
+                if k > expect:
+                    self._note_lost(expect, k - 1, f"header damaged (file bytes {off} to {nxt})")
+                    for j in range(expect, k):
+                        rows.append((j, -1, self.block_bytes, 0, 0, 0, 0, 0, 0))
+                    expect = k
+                off = nxt
+                continue
+            k, raw, payload, period, lag, flags, tail, crc = h
+            if k != expect:
+                if k < expect:
+                    raise CaptureError(f"{self.path}: block {k} at file byte {off} comes after block {expect - 1}: "
+                                       "blocks out of order (not a capture this toolkit wrote)")
+                self._note_lost(expect, k - 1, f"missing (file byte {off} holds block {k})")
+                for j in range(expect, k):
+                    rows.append((j, -1, self.block_bytes, 0, 0, 0, 0, 0, 0))
+            if rows and rows[-1][2] != self.block_bytes and rows[-1][1] >= 0:
+                raise CaptureError(f"{self.path}: block {rows[-1][0]} holds {rows[-1][2]} bytes, not "
+                                   f"{self.block_bytes}, yet is not the last")
+            end = off + _BLOCK_BYTES + payload
+            if end > size:
+                rows.append((k, -2, raw, payload, period, lag, flags, tail, crc))
+                self._note_lost(k, k, f"truncated: the file ends {size - off - _BLOCK_BYTES} bytes into its "
+                                      f"{payload}-byte payload", raw)
+                break
+            rows.append((k, off, raw, payload, period, lag, flags, tail, crc))
+            expect = k + 1
+            off = end
+        a = np.array(rows, dtype=np.int64).reshape(-1, 9)
+        self.n_blocks = len(a)
+        self._off = a[:, 1]
+        self._raw = a[:, 2]
+        self._payload = a[:, 3]
+        self._period = a[:, 4]
+        self._lag = a[:, 5]
+        self._flags = a[:, 6]
+        self._tail = a[:, 7]
+        self._crc = a[:, 8]
+        self._lo = np.concatenate([[0], np.cumsum(self._raw)]).astype(np.int64)
+        self.start = 0
+        self.end = int(self._lo[-1])
+        self._damage = {d["block"]: d["why"] for d in self.damaged}
+
+    def _frames_of(self, k0, k1, raw_last=None):
+        first = k0 * self.block_frames
+        last_bytes = (k1 - k0) * self.block_bytes + (self.block_bytes if raw_last is None else raw_last)
+        return first, first + max(1, -(-last_bytes // self.frame_bytes)) - 1
+
+    def _note_lost(self, k0, k1, why, raw_last=None):
+        if k1 is None:
+            self.damaged.append({"block": k0, "frames": [k0 * self.block_frames, None], "why": why})
+            return
+        f0, f1 = self._frames_of(k0, k1, raw_last)
+        for k in range(k0, k1 + 1):
+            self.damaged.append({"block": k, "frames": [f0, f1], "why": why})
+
+    def block_frame_range(self, k) -> tuple:
+        """(first, last) frame of block ``k``."""
+        lo, hi = int(self._lo[k]), int(self._lo[k + 1])
+        return lo // self.frame_bytes, (hi - 1) // self.frame_bytes
+
+    # -- decoding
+    def _error(self, k, why) -> CompressedBlockError:
+        f0, f1 = self.block_frame_range(k)
+        frames = f"frame {f0}" if f0 == f1 else f"frames {f0}-{f1}"
+        return CompressedBlockError(f"{self.path}: compressed block {k} ({frames}) is {why}; the other frames "
+                                    "are readable")
+
+    def block(self, k) -> np.ndarray:
+        """Decoded raw bytes of block ``k`` (uint8, read-only view of the cache)."""
+        if k == self._cache_k:
+            return self._cache
+        if k in self._damage or self._off[k] < 0:
+            raise self._error(k, self._damage.get(k, "damaged"))
+        payload = bytearray(int(self._payload[k]))
+        self._file.seek(int(self._off[k]) + _BLOCK_BYTES)
+        if self._file.readinto(payload) != len(payload):
+            raise self._error(k, "truncated (the file shrank while being read)")
+        raw = int(self._raw[k])
+        out = self._cache if self._cache is not None and self._cache.size == raw else np.empty(raw, np.uint8)
+        self._cache_k = -1
+        try:
+            decode_block(payload, raw, period_words=int(self._period[k]), lag_words=int(self._lag[k]),
+                         flags=int(self._flags[k]), tail_byte=int(self._tail[k]), out=out, codec=self._codec)
+        except ValueError as exc:
+            raise self._error(k, f"corrupt ({exc})") from None
+        if zlib.crc32(out) != int(self._crc[k]):
+            raise self._error(k, "corrupt (its CRC-32 differs from the one written)")
+        self._cache, self._cache_k = out, k
+        return out
+
+    def read(self, lo: int, hi: int) -> np.ndarray:
+        """Bytes ``[lo, hi)`` of the stream (zero beyond the end)."""
+        out = np.zeros(max(0, hi - lo), np.uint8)
+        lo_c, hi_c = max(lo, 0), min(hi, self.end)
+        if hi_c <= lo_c:
+            return out
+        k = int(np.searchsorted(self._lo, lo_c, side="right")) - 1
+        while k < self.n_blocks and self._lo[k] < hi_c:
+            b0 = int(self._lo[k])
+            a, b = max(lo_c, b0), min(hi_c, int(self._lo[k + 1]))
+            out[a - lo: b - lo] = self.block(k)[a - b0: b - b0]
+            k += 1
+        return out
+
+    def summary(self) -> dict:
+        """What ``fmcw capture info`` adds for a compressed capture."""
+        return {"codec": CODEC_NAME, "zstd_level": int(self.level), "blocks": int(self.n_blocks),
+                "frames_per_block": self.block_frames, "compressed_bytes": int(self.compressed_bytes),
+                "ratio": round(self.end / self.compressed_bytes, 4) if self.compressed_bytes else None,
+                "damaged_blocks": [dict(d) for d in self.damaged]}
+
+    def close(self):
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        self._cache = None
+        self._cache_k = -1
