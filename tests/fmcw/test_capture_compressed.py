@@ -1,0 +1,239 @@
+"""Lossless compressed captures (issue 25): the codec, the block format, damage, and every reader."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from fmcw.capture import FrameLayout, detect_format, open_capture, open_capture_with_profile, write_capture
+from fmcw.capture import compressed as cz
+from fmcw.capture.compressed import CompressedBlockError, CompressedStream, CompressedWriter
+from fmcw.cli import main
+from fmcw.config import RadarConfig
+
+REAL = "raw/xwr16xx_2tx4rx_128s_255loops.bin"
+
+
+@pytest.fixture(scope="module")
+def small_cfg(tmp_path_factory):
+    cfg = RadarConfig.default().replace(n_loops=8, n_samples=64, iq_swap=False)
+    path = tmp_path_factory.mktemp("cfg") / "small.cfg"
+    path.write_text(cfg.to_text())
+    return path, RadarConfig.from_file(path)
+
+
+def _frames(cfg, n, seed=0):
+    lay = FrameLayout.from_config(cfg)
+    rng = np.random.default_rng(seed)
+    return rng.normal(0, 200, (n,) + lay.shape).astype(np.int16)
+
+
+@pytest.mark.parametrize("period,lag", [(0, 0), (256, 0), (0, 4), (256, 4), (7, 3)])
+@pytest.mark.parametrize("n_bytes", [0, 1, 2, 3, 4097, 65536])
+def test_block_round_trip_of_any_bytes(period, lag, n_bytes):
+    rng = np.random.default_rng(n_bytes + 31 * period + lag)
+    raw = rng.integers(0, 256, n_bytes, dtype=np.uint8)
+    if n_bytes >= 8:  # the extremes of int16, where zigzag and prediction wrap
+        raw[:8] = np.array([0x00, 0x80, 0xFF, 0x7F, 0xFF, 0xFF, 0x00, 0x00], np.uint8)
+    payload, flags, tail = cz.encode_block(raw.tobytes(), period_words=period, lag_words=lag)
+    back = cz.decode_block(payload, n_bytes, period_words=period, lag_words=lag, flags=flags, tail_byte=tail)
+    assert back.tobytes() == raw.tobytes()
+
+
+def test_zigzag_and_shuffle_put_small_values_in_low_bytes():
+    words = np.array([0, -1, 1, -2, 2, 300], np.int16)
+    out = np.empty(12, np.uint8)
+    cz._encode_words(words, np.zeros(0, np.int16), 0, out)
+    z = out[:6].astype(np.int32) | (out[6:].astype(np.int32) << 8)
+    assert z.tolist() == [0, 1, 2, 3, 4, 600]  # zigzag: 2|x| - (x < 0)
+    assert out[6:11].tolist() == [0] * 5  # high bytes after the low bytes, zero for small values
+
+
+def test_writer_blocks_hold_whole_frames_whatever_the_pieces(tmp_path):
+    raw = np.random.default_rng(1).integers(-500, 500, 5 * 4096 + 37, dtype=np.int16).tobytes()
+    path = tmp_path / "c.fmcwz"
+    with CompressedWriter(path, frame_bytes=4096 * 2, block_frames=2) as w:
+        for lo in range(0, len(raw), 3001):
+            w.write(raw[lo:lo + 3001])
+    s = CompressedStream(path)
+    assert (s.n_blocks, s.end) == (3, len(raw))
+    assert s.read(0, s.end).tobytes() == raw
+    assert s.read(10000, 30000).tobytes() == raw[10000:30000]
+    assert s.read(len(raw) - 5, len(raw) + 10).tobytes() == raw[-5:] + bytes(10)
+    s.close()
+
+
+def test_detected_by_content_not_name(tmp_path, small_cfg):
+    cfg_path, cfg = small_cfg
+    frames = _frames(cfg, 3)
+    path = write_capture(tmp_path / "adc_data.bin", frames, cfg, format="compressed")[0]
+    assert detect_format(path) == "compressed"
+    with open_capture(path, cfg) as cap:
+        assert cap.format == "compressed" and len(cap) == 3
+        assert np.array_equal(cap[0:3], frames)
+
+
+def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch):
+    _, cfg = small_cfg
+    frames = _frames(cfg, 6)
+    path = tmp_path / "c.fmcwz"
+    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
+        for f in frames:
+            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    calls = []
+    real = cz.decode_block
+    monkeypatch.setattr(cz, "decode_block", lambda payload, raw_bytes, **kw: calls.append(len(payload))
+                        or real(payload, raw_bytes, **kw))
+    with open_capture(path, cfg, format="compressed") as cap:
+        assert np.array_equal(cap[4], frames[4])
+        assert len(calls) == 1
+        assert np.array_equal(cap[4], frames[4])  # the block just decoded is kept
+        assert len(calls) == 1
+
+
+def _block_offsets(path):
+    """File offsets of the block headers (walking the payload sizes)."""
+    data = path.read_bytes()
+    off, out = 64, []
+    while off < len(data):
+        out.append(off)
+        payload = struct.unpack_from("<Q", data, off + 16)[0]
+        off += 40 + payload
+    return out
+
+
+@pytest.fixture(scope="module")
+def block_cfg(tmp_path_factory):
+    """Frames of 256 KiB: one frame per block."""
+    cfg = RadarConfig.default().replace(n_loops=128, n_samples=64, iq_swap=False)
+    path = tmp_path_factory.mktemp("cfg") / "block.cfg"
+    path.write_text(cfg.to_text())
+    return path, RadarConfig.from_file(path)
+
+
+@pytest.fixture()
+def compressed6(tmp_path, block_cfg):
+    cfg_path, cfg = block_cfg
+    frames = _frames(cfg, 6, seed=3)
+    src = write_capture(tmp_path / "adc_data.bin", frames, cfg)[0]
+    out = tmp_path / "c.fmcwz"
+    assert main(["capture", "compress", str(src), "--cfg", str(cfg_path), "-o", str(out), "--quiet"]) == 0
+    return out, frames, cfg
+
+
+def test_corrupt_payload_is_reported_with_its_frames_and_others_read(compressed6, capsys):
+    out, frames, cfg = compressed6
+    offs = _block_offsets(out)
+    assert len(offs) == 6  # one frame per block
+    k, f0, f1 = 4, 4, 4
+    data = bytearray(out.read_bytes())
+    data[offs[k] + 40 + 200] ^= 0x55
+    out.write_bytes(bytes(data))
+    cap, _ = open_capture_with_profile(out)
+    with cap:
+        with pytest.raises(CompressedBlockError, match=r"block 4 \(frame 4\) is corrupt"):
+            cap[4]
+        for j in range(6):
+            if not f0 <= j <= f1:
+                assert np.array_equal(cap[j], frames[j])
+    assert main(["process", str(out), "-o", str(out.with_suffix(".npz")), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"block {k}" in err[0] and "other frames are readable" in err[0]
+
+
+def test_truncated_file_reports_the_last_block(tmp_path, small_cfg, capsys):
+    cfg_path, cfg = small_cfg
+    frames = _frames(cfg, 3)
+    path = tmp_path / "c.fmcwz"
+    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
+        for f in frames:
+            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    data = path.read_bytes()
+    path.write_bytes(data[:-100])
+    with open_capture(path, cfg) as cap:
+        assert cap.n_complete_frames == 3  # the header of block 2 still says how much it held
+        assert np.array_equal(cap[1], frames[1])
+        with pytest.raises(CompressedBlockError, match=r"block 2 \(frame 2\) is truncated"):
+            cap[2]
+    assert main(["capture", "info", str(path), "--cfg", str(cfg_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "block 2 (frames 2-2) truncated" in err[0]
+
+
+def test_damaged_header_is_skipped_to_the_next_block(tmp_path, small_cfg):
+    _, cfg = small_cfg
+    frames = _frames(cfg, 4)
+    path = tmp_path / "c.fmcwz"
+    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
+        for f in frames:
+            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    offs = _block_offsets(path)
+    data = bytearray(path.read_bytes())
+    data[offs[1] + 9] ^= 0xFF  # block 1's raw size: its header CRC no longer matches
+    path.write_bytes(bytes(data))
+    with open_capture(path, cfg) as cap:
+        assert cap.n_complete_frames == 4
+        for j in (0, 2, 3):
+            assert np.array_equal(cap[j], frames[j])
+        with pytest.raises(CompressedBlockError, match="frame 1"):
+            cap[1]
+        assert cap.summary()["compressed"]["damaged_blocks"][0]["block"] == 1
+
+
+def test_decompress_restores_bytes_and_checks_the_sha256(compressed6, capsys):
+    out, frames, cfg = compressed6
+    src = out.with_name("adc_data.bin")
+    back = out.with_name("back.bin")
+    assert main(["capture", "compress", str(out), "--decompress", "-o", str(back), "--quiet"]) == 0
+    assert back.read_bytes() == src.read_bytes()
+    side = json.loads(out.with_name(out.name + ".json").read_text())
+    assert side["compressed"]["original"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
+    side["compressed"]["original"]["sha256"] = "0" * 64
+    out.with_name(out.name + ".json").write_text(json.dumps(side))
+    again = out.with_name("again.bin")
+    assert main(["capture", "compress", str(out), "--decompress", "-o", str(again), "--quiet"]) == 2
+    assert "SHA-256" in capsys.readouterr().err and not again.exists()
+
+
+def test_packet_captures_are_refused(tmp_path, small_cfg, capsys):
+    cfg_path, cfg = small_cfg
+    src = write_capture(tmp_path / "r.pcap", _frames(cfg, 2), cfg, format="pcap")[0]
+    assert main(["capture", "compress", str(src), "--cfg", str(cfg_path), "-o", str(tmp_path / "o.fmcwz")]) == 2
+    assert "pcap" in capsys.readouterr().err
+
+
+def test_real_capture_ratio_frames_and_round_trip(data_file, tmp_path, capsys):
+    src = data_file(REAL)
+    out = tmp_path / "real.fmcwz"
+    assert main(["capture", "compress", str(src), "-o", str(out), "--quiet"]) == 0
+    assert src.stat().st_size / out.stat().st_size >= 1.8
+    assert main(["capture", "info", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert (info["format"], info["n_complete_frames"], info["stream_bytes"]) == ("compressed", 4, 4190862)
+    raw, _ = open_capture_with_profile(src)
+    comp, _ = open_capture_with_profile(out)
+    with raw, comp:
+        for k in (3, 0):
+            assert np.array_equal(raw[k], comp[k])
+        assert np.array_equal(raw.frame(4, allow_partial=True).adc, comp.frame(4, allow_partial=True).adc)
+    back = tmp_path / "back.bin"
+    assert main(["capture", "compress", str(out), "--decompress", "-o", str(back), "--quiet"]) == 0
+    assert back.read_bytes() == src.read_bytes()
+
+
+def test_simulated_person_compresses_1_8x_and_processes_the_same(tmp_path):
+    sim = tmp_path / "sim"
+    assert main(["simulate", "--scene", "walk", "--frames", "3", "-o", str(sim), "--quiet"]) == 0
+    src = sim / "R-1" / "adc_data.bin"
+    out = tmp_path / "walk.fmcwz"
+    assert main(["capture", "compress", str(src), "-o", str(out), "--quiet"]) == 0
+    assert src.stat().st_size / out.stat().st_size >= 1.8
+    for cap_path, npz in ((src, tmp_path / "a.npz"), (out, tmp_path / "b.npz")):
+        assert main(["process", str(cap_path), "-o", str(npz), "--quiet"]) == 0
+    a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
+    keys = [k for k in a.files if k != "provenance"]
+    assert keys and all(np.array_equal(a[k], b[k]) for k in keys)
