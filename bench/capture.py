@@ -30,6 +30,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--repeats", type=int, default=1, help="runs per rate (default: %(default)s)")
     parser.add_argument("--rcvbuf-mib", type=float, default=64.0,
                         help="receive buffer asked for, MiB (default: %(default)s)")
+    parser.add_argument("--codec", action="store_true",
+                        help="measure compressed captures instead (ratio per codec, decode MB/s per core, process "
+                             "time per frame raw vs compressed; bench/capture_codec.py)")
+    parser.add_argument("--files", nargs="+", metavar="CAPTURE",
+                        help="--codec: captures to measure (default: the registry's real xWR16xx capture and a "
+                             "simulated person)")
+    parser.add_argument("--sim-frames", type=int, default=10,
+                        help="--codec: frames of the simulated person (default: %(default)s)")
 
 
 def _emulator_process(ready, stop, data_address, rate_mbps, conn):
@@ -91,6 +99,10 @@ def _one_run(rate_mbps: float, seconds: float, rcvbuf_bytes: int) -> dict:
 
 
 def run(args) -> dict:
+    if getattr(args, "codec", False):
+        from .capture_codec import run_codec
+
+        return run_codec(args)
     runs = []
     for rate in args.rates:
         for _ in range(max(1, args.repeats)):
@@ -106,6 +118,10 @@ def run(args) -> dict:
 
 
 def format_result(result: dict) -> str:
+    if result.get("mode") == "codec":
+        from .capture_codec import format_codec
+
+        return format_codec(result)
     lines = [f"max loss-free receive rate: {result['max_lossless_mbps']:.1f} Mbit/s (target 700); "
              f"{result.get('runs_with_loss', 0)} of {len(result['runs'])} runs lost packets"]
     for r in result["runs"]:

@@ -6,8 +6,10 @@ name), and :func:`fmcw.capture.open_capture` reads it through a
 :class:`CompressedStream`, so frame ``k`` decodes only the block that holds it.
 
 The codec (chosen by measurement, see the README): each int16 word ``x`` of a
-block, optionally minus a prediction (the block's mean chirp, or the word
-``lag`` words earlier), is mapped to ``zigzag(x) = (x << 1) ^ (x >> 15)``
+block, minus a prediction (by default the block's mean chirp of each TX: the
+mean over the loops of the words at the same place in a loop, stored in the
+block, which removes the static scene; optionally also the word ``lag`` words
+earlier), is mapped to ``zigzag(x) = (x << 1) ^ (x >> 15)``
 (small magnitudes become small unsigned numbers), the low bytes of all words
 are put before the high bytes (byte shuffle: the nearly constant high bytes
 become long runs), and the result is compressed with zstd (pyarrow's).
@@ -51,6 +53,7 @@ Examples
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from pathlib import Path
 
@@ -100,40 +103,76 @@ def is_compressed(head: bytes) -> bool:
 
 
 # ------------------------------------------------------------------ kernels
-@njit(cache=True)
-def _encode_words(words, mean, lag, out):
-    """Prediction, zigzag and byte shuffle of int16 ``words`` into uint8 ``out`` (2 x words.size)."""
-    n = words.size
-    period = mean.size
-    for i in range(n):
-        x = np.int32(words[i])
-        if period > 0:
-            x -= np.int32(mean[i % period])
-        if lag > 0 and i >= lag:
-            x -= np.int32(words[i - lag])
-            if period > 0:
-                x += np.int32(mean[(i - lag) % period])
-        x = np.int32(np.int16(x & 0xFFFF))  # wrap to int16
-        z = ((x << 1) ^ (x >> 15)) & 0xFFFF
-        out[i] = np.uint8(z & 0xFF)
-        out[n + i] = np.uint8(z >> 8)
-
-
-@njit(cache=True)
-def _decode_words(src, mean, lag, out):
-    """Inverse of :func:`_encode_words`: uint8 ``src`` (2 x out.size) into int16 ``out``."""
+@njit(cache=True, nogil=True)
+def _decode_plain(src, out):
+    """Un-shuffle and un-zigzag uint8 ``src`` (2 x out.size) into uint16 ``out``, in 16-bit arithmetic
+    (a loop the compiler vectorises)."""
     n = out.size
-    period = mean.size
+    one = np.uint16(1)
     for i in range(n):
-        z = np.int32(src[i]) | (np.int32(src[n + i]) << 8)
-        x = (z >> 1) ^ (-(z & 1))
-        if lag > 0 and i >= lag:
-            x += np.int32(out[i - lag])
-            if period > 0:
-                x -= np.int32(mean[(i - lag) % period])
-        if period > 0:
-            x += np.int32(mean[i % period])
-        out[i] = np.int16(x & 0xFFFF)
+        z = np.uint16(src[i]) | (np.uint16(src[n + i]) << np.uint16(8))
+        out[i] = (z >> one) ^ (np.uint16(0) - (z & one))
+
+
+@njit(cache=True, nogil=True)
+def _encode_plain(words, out):
+    """Zigzag and byte-shuffle uint16 ``words`` (int16 bit patterns) into uint8 ``out`` (2 x words.size)."""
+    n = words.size
+    for i in range(n):
+        x = words[i]
+        z = (x << np.uint16(1)) ^ (np.uint16(0) - (x >> np.uint16(15)))
+        out[i] = np.uint8(z & np.uint16(0xFF))
+        out[n + i] = np.uint8(z >> np.uint16(8))
+
+
+@njit(cache=True, nogil=True)
+def _delta(x, lag, out):
+    """``out[i] = x[i] - x[i - lag]`` (``x[i]`` for ``i < lag``), wrapping uint16."""
+    for i in range(min(lag, x.size)):
+        out[i] = x[i]
+    for i in range(lag, x.size):
+        out[i] = x[i] - x[i - lag]
+
+
+@njit(cache=True, nogil=True)
+def _undelta(x, lag):
+    """Inverse of :func:`_delta`, in place."""
+    for i in range(lag, x.size):
+        x[i] = x[i] + x[i - lag]
+
+
+def _add_mean(words: np.ndarray, mean: np.ndarray, sign: int) -> None:
+    """``words += sign * mean`` chirp by chirp, in place, wrapping uint16."""
+    period = mean.size
+    m = mean.view(np.uint16) if sign > 0 else (np.uint16(0) - mean.view(np.uint16)).astype(np.uint16)
+    full = words.size // period * period
+    body = words[:full].reshape(-1, period)
+    np.add(body, m, out=body, casting="unsafe")
+    tail = words[full:]
+    np.add(tail, m[:tail.size], out=tail, casting="unsafe")
+
+
+def _encode_words(words, mean, lag, out):
+    """Prediction (mean chirp, then previous sample), zigzag and byte shuffle of int16 ``words``."""
+    x = words.view(np.uint16)
+    if mean.size:
+        x = x.copy()
+        _add_mean(x, mean, -1)
+    if lag:
+        d = np.empty_like(x)
+        _delta(x, int(lag), d)
+        x = d
+    _encode_plain(np.ascontiguousarray(x), out)
+
+
+def _decode_words(src, mean, lag, out):
+    """Inverse of :func:`_encode_words` into int16 ``out``."""
+    u = out.view(np.uint16)
+    _decode_plain(src, u)
+    if lag:
+        _undelta(u, int(lag))
+    if mean.size:
+        _add_mean(u, mean, +1)
 
 
 def _mean_chirp(words: np.ndarray, period: int) -> np.ndarray:
@@ -355,7 +394,9 @@ class CompressedStream:
             raise
         self._cache_k = -1
         self._cache = None
-        self._codec = _zstd(DEFAULT_LEVEL)
+        self._ahead = None
+        self._pool = None
+        self._lock = threading.Lock()
 
     # -- index
     def _header_at(self, off, size):
@@ -468,37 +509,66 @@ class CompressedStream:
         return CompressedBlockError(f"{self.path}: compressed block {k} ({frames}) is {why}; the other frames "
                                     "are readable")
 
-    def block(self, k) -> np.ndarray:
-        """Decoded raw bytes of block ``k`` (uint8, read-only view of the cache)."""
-        if k == self._cache_k:
-            return self._cache
+    def _decode(self, k) -> np.ndarray:
+        """Block ``k`` decoded into a new array (any thread: the file is read under a lock)."""
         if k in self._damage or self._off[k] < 0:
             raise self._error(k, self._damage.get(k, "damaged"))
         payload = bytearray(int(self._payload[k]))
-        self._file.seek(int(self._off[k]) + _BLOCK_BYTES)
-        if self._file.readinto(payload) != len(payload):
+        with self._lock:
+            if self._file is None:
+                raise CaptureError(f"{self.path}: the capture was closed")
+            self._file.seek(int(self._off[k]) + _BLOCK_BYTES)
+            got = self._file.readinto(payload)
+        if got != len(payload):
             raise self._error(k, "truncated (the file shrank while being read)")
         raw = int(self._raw[k])
-        out = self._cache if self._cache is not None and self._cache.size == raw else np.empty(raw, np.uint8)
-        self._cache_k = -1
         try:
-            decode_block(payload, raw, period_words=int(self._period[k]), lag_words=int(self._lag[k]),
-                         flags=int(self._flags[k]), tail_byte=int(self._tail[k]), out=out, codec=self._codec)
+            out = decode_block(payload, raw, period_words=int(self._period[k]), lag_words=int(self._lag[k]),
+                               flags=int(self._flags[k]), tail_byte=int(self._tail[k]), codec=_zstd(DEFAULT_LEVEL))
         except ValueError as exc:
             raise self._error(k, f"corrupt ({exc})") from None
         if zlib.crc32(out) != int(self._crc[k]):
             raise self._error(k, "corrupt (its CRC-32 differs from the one written)")
+        return out
+
+    def block(self, k) -> np.ndarray:
+        """Decoded raw bytes of block ``k`` (uint8; the caller may keep and change it).
+
+        Reading a block starts decoding the next one in a background thread
+        while the caller works on this one (zstd and the kernels release the
+        interpreter lock), so a reader that goes in order waits for little
+        decoding.
+        """
+        k = int(k)
+        if k == self._cache_k:
+            return self._cache
+        fut, self._ahead = self._ahead, None
+        if fut is not None and fut[0] == k:
+            out = fut[1].result()
+        else:
+            if fut is not None:
+                fut[1].cancel()
+            out = self._decode(k)
+        if k + 1 < self.n_blocks and self._file is not None:
+            if self._pool is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                self._pool = ThreadPoolExecutor(1, thread_name_prefix="fmcwz-decode")
+            self._ahead = (k + 1, self._pool.submit(self._decode, k + 1))
         self._cache, self._cache_k = out, k
         return out
 
     def read(self, lo: int, hi: int) -> np.ndarray:
         """Bytes ``[lo, hi)`` of the stream (zero beyond the end)."""
-        out = np.zeros(max(0, hi - lo), np.uint8)
         lo_c, hi_c = max(lo, 0), min(hi, self.end)
-        if hi_c <= lo_c:
+        k = int(np.searchsorted(self._lo, lo_c, side="right")) - 1 if hi_c > lo_c else -1
+        if k >= 0 and lo == self._lo[k] and hi == self._lo[k + 1]:  # a whole block (a frame): no copy
+            out = self.block(k)
+            self._cache_k = -1  # handed to the caller, who may change it
+            self._cache = None
             return out
-        k = int(np.searchsorted(self._lo, lo_c, side="right")) - 1
-        while k < self.n_blocks and self._lo[k] < hi_c:
+        out = np.zeros(max(0, hi - lo), np.uint8)
+        while 0 <= k < self.n_blocks and self._lo[k] < hi_c:
             b0 = int(self._lo[k])
             a, b = max(lo_c, b0), min(hi_c, int(self._lo[k + 1]))
             out[a - lo: b - lo] = self.block(k)[a - b0: b - b0]
@@ -513,8 +583,15 @@ class CompressedStream:
                 "damaged_blocks": [dict(d) for d in self.damaged]}
 
     def close(self):
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        if self._pool is not None:
+            if self._ahead is not None:
+                self._ahead[1].cancel()
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        self._ahead = None
+        with self._lock:
+            if self._file is not None:
+                self._file.close()
+                self._file = None
         self._cache = None
         self._cache_k = -1

@@ -16,22 +16,28 @@ from pathlib import Path
 from ..errors import CaptureError
 from .compressed import CODEC_NAME, DEFAULT_LEVEL, CompressedWriter
 
-__all__ = ["compress_capture", "decompress_capture", "PREDICTIONS"]
+__all__ = ["compress_capture", "decompress_capture", "prediction_words", "PREDICTIONS", "DEFAULT_PREDICTION"]
 
-#: ``--predict`` choices: none, the block's mean chirp, the previous sample of the same lane slot.
-PREDICTIONS = ("none", "mean-chirp", "previous-sample")
+#: ``--predict`` choices: none; the block's mean chirp of each TX (one mean loop: chirps of the same TX see the
+#: same static scene); the previous sample of the same lane slot; both.
+PREDICTIONS = ("mean-chirp", "none", "previous-sample", "mean-chirp+previous-sample")
+#: The default, chosen by measurement (README, ``fmcw bench capture --codec``).
+DEFAULT_PREDICTION = "mean-chirp"
 _CHUNK_BYTES = 8 << 20
 
 
-def _prediction_words(cap, predict):
-    if predict == "none":
-        return 0, 0
-    if predict == "mean-chirp":
-        lay = cap.layout
-        return lay.frame_bytes // (lay.n_loops * lay.n_tx) // 2, 0
-    if predict == "previous-sample":
-        return 0, cap.lane.group_bytes // 2
-    raise CaptureError(f"predict = {predict!r} is not one of {PREDICTIONS}")
+def prediction_words(layout, lane, predict) -> tuple:
+    """``(period_words, lag_words)`` of a ``--predict`` choice for captures of ``layout`` / ``lane``.
+
+    ``"mean-chirp-all-tx"`` (one mean over the chirps of all TX) is measured by the benchmark only.
+    """
+    loop_words = layout.frame_bytes // layout.n_loops // 2
+    table = {"none": (0, 0), "mean-chirp": (loop_words, 0), "previous-sample": (0, lane.group_bytes // 2),
+             "mean-chirp+previous-sample": (loop_words, lane.group_bytes // 2),
+             "mean-chirp-all-tx": (loop_words // layout.n_tx, 0)}
+    if predict not in table:
+        raise CaptureError(f"predict = {predict!r} is not one of {PREDICTIONS}")
+    return table[predict]
 
 
 def _stream_chunks(cap, bar=None):
@@ -42,7 +48,8 @@ def _stream_chunks(cap, bar=None):
             bar.update(len(chunk))
 
 
-def compress_capture(src, out, cfg=None, *, level=DEFAULT_LEVEL, predict="none", written_by="fmcw capture compress",
+def compress_capture(src, out, cfg=None, *, level=DEFAULT_LEVEL, predict=DEFAULT_PREDICTION,
+                     written_by="fmcw capture compress",
                      bar=None) -> dict:
     """Compress the capture ``src`` into ``out`` (with ``out.cfg`` and ``out.json``).
 
@@ -55,7 +62,8 @@ def compress_capture(src, out, cfg=None, *, level=DEFAULT_LEVEL, predict="none",
     cfg : path-like or RadarConfig, optional
     level : int
         zstd level.
-    predict : {"none", "mean-chirp", "previous-sample"}
+    predict : str
+        One of :data:`PREDICTIONS` (default :data:`DEFAULT_PREDICTION`).
     bar : progress bar with ``update(n_bytes)``, optional
 
     Returns
@@ -78,7 +86,7 @@ def compress_capture(src, out, cfg=None, *, level=DEFAULT_LEVEL, predict="none",
             what = "already compressed" if cap.format == "compressed" else (
                 f"a {cap.format} file: its bytes are packets, and only a raw stream is restored byte for byte")
             raise CaptureError(f"{src}: {what}; compress a Studio or DCA1000 CLI raw capture")
-        period, lag = _prediction_words(cap, predict)
+        period, lag = prediction_words(cap.layout, cap.lane, predict)
         digest = hashlib.sha256()
         with atomic_output(out, "wb", what="-o") as f:
             w = CompressedWriter(f, cap.layout.frame_bytes, level=level, period_words=period, lag_words=lag)

@@ -78,11 +78,11 @@ def register(sub) -> None:
     p.set_defaults(func=_export)
 
     from ..capture.compressed import DEFAULT_LEVEL
-    from ..capture.compression import PREDICTIONS
+    from ..capture.compression import DEFAULT_PREDICTION, PREDICTIONS
 
     p = csub.add_parser("compress", help="lossless compressed capture (and back with --decompress)",
-                        description="Write CAPTURE as a lossless compressed capture OUT (zigzag + byte shuffle + "
-                                    "zstd, frames decodable one at a time) with OUT.cfg and OUT.json; with "
+                        description="Write CAPTURE as a lossless compressed capture OUT (mean-chirp prediction + "
+                                    "zigzag + byte shuffle + zstd, frames decodable one at a time) with OUT.cfg and OUT.json; with "
                                     "--decompress write the original raw bytes back, checked against the "
                                     "sidecar's SHA-256.")
     p.add_argument("file", metavar="CAPTURE", help="raw capture (Studio or DCA1000 CLI; any part of a split one)")
@@ -91,8 +91,9 @@ def register(sub) -> None:
     p.add_argument("--decompress", action="store_true", help="CAPTURE is compressed: restore its raw bytes")
     p.add_argument("--level", type=int, default=DEFAULT_LEVEL,
                    help=f"zstd level, 1 to 22 (default {DEFAULT_LEVEL}: higher levels gain under 1 %% on radar data)")
-    p.add_argument("--predict", choices=PREDICTIONS, default="none",
-                   help="prediction before zigzag (default none: the README's measurements)")
+    p.add_argument("--predict", choices=PREDICTIONS, default=DEFAULT_PREDICTION,
+                   help=f"prediction subtracted before zigzag (default {DEFAULT_PREDICTION}: each TX's mean chirp "
+                        "over the frame, chosen by the README's measurements)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     add_limit_options(p, CAPTURE_LIMITS)
     p.set_defaults(func=_compress)

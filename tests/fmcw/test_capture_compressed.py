@@ -85,14 +85,16 @@ def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch
         for f in frames:
             w.write(FrameLayout.from_config(cfg).to_bytes(f))
     calls = []
-    real = cz.decode_block
-    monkeypatch.setattr(cz, "decode_block", lambda payload, raw_bytes, **kw: calls.append(len(payload))
-                        or real(payload, raw_bytes, **kw))
+    real = CompressedStream._decode
+    monkeypatch.setattr(CompressedStream, "_decode", lambda self, k: calls.append(k) or real(self, k))
     with open_capture(path, cfg, format="compressed") as cap:
         assert np.array_equal(cap[4], frames[4])
-        assert len(calls) == 1
-        assert np.array_equal(cap[4], frames[4])  # the block just decoded is kept
-        assert len(calls) == 1
+    assert set(calls) <= {4, 5} and calls[0] == 4  # its block, and the next one read ahead
+    calls.clear()
+    with open_capture(path, cfg, format="compressed") as cap:  # in order: each block decoded once
+        for k in range(6):
+            assert np.array_equal(cap[k], frames[k])
+    assert sorted(calls) == list(range(6))
 
 
 def _block_offsets(path):

@@ -1,0 +1,176 @@
+"""Compressed captures: ratio per codec, encode and decode rate per core, process time per frame raw vs compressed.
+
+Run by ``fmcw bench capture --codec [--files CAPTURE...]``. Each capture
+(default: the registry's real xWR16xx capture and a simulated person, made on
+the spot by ``fmcw simulate --scene walk``) is compressed with each candidate
+(zigzag + byte shuffle + zstd, with no prediction, the block's mean chirp of
+each TX, one mean chirp over all TX, the previous sample of the same lane
+slot, or mean chirp and previous sample; zstd levels 1 and 3; zstd alone for
+reference), every block is decoded back and compared, and the chain is run
+over every frame of the raw and of the compressed capture. Encoding and
+decoding run on one thread and are timed by that thread's CPU clock, so their
+rates are per core and hold on a busy machine; ``process`` reads
+the compressed capture as every reader does, the next block decoded ahead on
+a second thread, and is given in wall time and in CPU time (both threads).
+Times are the best of ``--repeats`` + 2.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["run_codec", "format_codec"]
+
+#: (name, predict, level); the first is the toolkit's default.
+CANDIDATES = (("meanchirp/tx+zz+shuffle+zstd1", "mean-chirp", 1), ("meanchirp/tx+zz+shuffle+zstd3", "mean-chirp", 3),
+              ("zz+shuffle+zstd1", "none", 1), ("zz+shuffle+zstd3", "none", 3),
+              ("meanchirp(all tx)+zz+shuffle+zstd1", "mean-chirp-all-tx", 1),
+              ("prevsample+zz+shuffle+zstd1", "previous-sample", 1),
+              ("meanchirp/tx+prevsample+zz+shuffle+zstd1", "mean-chirp+previous-sample", 1))
+
+
+def _best(fn, repeats, clock=time.perf_counter):
+    best = None
+    for _ in range(max(1, repeats)):
+        t0 = clock()
+        fn()
+        dt = clock() - t0
+        best = dt if best is None else min(best, dt)
+    return best
+
+
+def _zstd_alone(raw: bytes, block: int) -> int:
+    import pyarrow as pa
+
+    codec = pa.Codec("zstd", compression_level=1)
+    return sum(len(codec.compress(raw[lo:lo + block], asbytes=True)) + 40 for lo in range(0, len(raw), block)) + 64
+
+
+def _one_codec(cap, raw: bytes, predict: str, level: int, repeats: int) -> dict:
+    import io
+
+    import numpy as np
+
+    from fmcw.capture.compressed import CompressedStream, CompressedWriter
+    from fmcw.capture.compression import prediction_words
+
+    period, lag = prediction_words(cap.layout, cap.lane, predict)
+    fb = cap.layout.frame_bytes
+
+    def encode():
+        buf = io.BytesIO()
+        w = CompressedWriter(buf, fb, level=level, period_words=period, lag_words=lag)
+        w.write(raw)
+        w.close()
+        encode.data = buf.getvalue()
+
+    enc_s = _best(encode, repeats, time.thread_time)
+    with tempfile.TemporaryDirectory(prefix="fmcw-bench-codec-") as tmp:
+        path = Path(tmp) / "c.fmcwz"
+        path.write_bytes(encode.data)
+        s = CompressedStream(path)
+        try:
+            def decode():  # on this thread only (no read-ahead): the rate of one core
+                for k in range(s.n_blocks):
+                    s._decode(k)
+
+            dec_s = _best(decode, repeats, time.thread_time)
+            same = s.read(0, s.end).tobytes() == raw
+        finally:
+            s.close()
+    return {"predict": predict, "zstd_level": level, "compressed_bytes": len(encode.data),
+            "ratio": round(len(raw) / len(encode.data), 4), "lossless": bool(same),
+            "encode_mb_per_s": round(len(raw) / enc_s / 1e6, 1), "decode_mb_per_s": round(len(raw) / dec_s / 1e6, 1)}
+
+
+def _process_per_frame_ms(path, repeats) -> tuple:
+    """(wall ms, CPU ms of the whole process, read-ahead thread included) per frame of the chain over ``path``."""
+    from fmcw.capture import open_capture_with_profile
+    from fmcw.chain import Chain
+
+    cap, prof = open_capture_with_profile(path)
+    with cap:
+        chain = Chain(prof.config)
+        n = cap.n_complete_frames
+        chain(cap[0])  # warm-up (kernels compiled, buffers made)
+        cpu = []
+
+        def walk():
+            chain.reset()
+            c0 = time.process_time()
+            for k in range(n):
+                chain(cap[k], frame=k)
+            cpu.append(time.process_time() - c0)
+
+        wall = _best(walk, repeats)
+        return wall / n * 1e3, min(cpu) / n * 1e3
+
+
+def _simulated(tmp: Path, frames: int) -> Path:
+    from fmcw.cli import main
+
+    if main(["simulate", "--scene", "walk", "--frames", str(frames), "-o", str(tmp / "sim"), "--quiet"]) != 0:
+        from ._worker import BenchError
+
+        raise BenchError("capture codec benchmark: fmcw simulate failed")
+    return tmp / "sim" / "R-1" / "adc_data.bin"
+
+
+def run_codec(args) -> dict:
+    from fmcw.capture import open_capture_with_profile
+    from fmcw.capture.compression import compress_capture
+    from fmcw.datasets import dataset_path
+
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    repeats = int(getattr(args, "repeats", 1) or 1) + 2
+    with tempfile.TemporaryDirectory(prefix="fmcw-bench-codec-") as tmp:
+        tmp = Path(tmp)
+        files = [Path(f) for f in (args.files or [])]
+        if not files:
+            try:
+                files.append(Path(dataset_path("raw-xwr16xx")) / "xwr16xx_2tx4rx_128s_255loops.bin")
+            except Exception:  # noqa: BLE001 - the registry copy is optional; the simulated capture is not
+                pass
+            files.append(_simulated(tmp, args.sim_frames))
+        results = []
+        for f in files:
+            if not f.exists():
+                continue
+            cap, _ = open_capture_with_profile(f)
+            with cap:
+                raw = cap.read_bytes(0, cap.stream_bytes).tobytes()
+                row = {"capture": str(f), "stream_bytes": len(raw), "frame_bytes": cap.layout.frame_bytes,
+                       "frames": cap.n_complete_frames,
+                       "zstd1_alone_ratio": round(len(raw) / _zstd_alone(raw, cap.layout.frame_bytes), 4),
+                       "codecs": {name: _one_codec(cap, raw, predict, level, repeats)
+                                  for name, predict, level in CANDIDATES}}
+            out = tmp / (f.name + ".fmcwz")
+            compress_capture(f, out)
+            (raw_ms, raw_cpu), (comp_ms, comp_cpu) = (_process_per_frame_ms(f, repeats),
+                                                      _process_per_frame_ms(out, repeats))
+            row["process_ms_per_frame"] = {"raw": round(raw_ms, 3), "compressed": round(comp_ms, 3),
+                                           "ratio": round(comp_ms / raw_ms, 4), "raw_cpu": round(raw_cpu, 3),
+                                           "compressed_cpu": round(comp_cpu, 3),
+                                           "cpu_ratio": round(comp_cpu / raw_cpu, 4)}
+            results.append(row)
+    return {"mode": "codec", "targets": {"ratio": 1.8, "decode_mb_per_s": 1000.0, "process_ratio": 1.10},
+            "captures": results}
+
+
+def format_codec(result: dict) -> str:
+    lines = []
+    for r in result["captures"]:
+        lines.append(f"{r['capture']}: {r['stream_bytes']} bytes, {r['frames']} frames; zstd-1 alone "
+                     f"{r['zstd1_alone_ratio']:.3f}x")
+        for name, c in r["codecs"].items():
+            lines.append(f"  {name:<40} {c['ratio']:.3f}x  encode {c['encode_mb_per_s']:7.1f} MB/s  "
+                         f"decode {c['decode_mb_per_s']:7.1f} MB/s  {'lossless' if c['lossless'] else 'NOT LOSSLESS'}")
+        p = r["process_ms_per_frame"]
+        lines.append(f"  process: {p['raw']:.3f} ms/frame raw, {p['compressed']:.3f} ms/frame compressed "
+                     f"({(p['ratio'] - 1) * 100:+.1f} %); CPU {p['raw_cpu']:.3f} vs {p['compressed_cpu']:.3f} "
+                     f"ms/frame ({(p['cpu_ratio'] - 1) * 100:+.1f} %)")
+    lines.append("targets: ratio >= 1.8, decode >= 1000 MB/s per core, process within +10 %")
+    return "\n".join(lines)
