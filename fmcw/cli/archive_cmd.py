@@ -4,6 +4,7 @@ Usage::
 
     fmcw archive process SRC... -o OUT.parquet/ [--engine dask|serial] [--scheduler ADDRESS]
                          [--workers N] [--frames-per-task K] [chain options as in fmcw process]
+    fmcw archive compress SRC... -o DST/ [--cfg CFG] [--engine dask|serial] [--scheduler ADDRESS] [--workers N]
 
 SRC are captures or folders of captures (searched recursively), each
 decoded with its own profile as ``fmcw process`` finds it (sidecar, or
@@ -14,7 +15,8 @@ scheduler is at ``--scheduler``. OUT gets one Parquet partition per task
 (:mod:`fmcw.archive.parquet`); a rerun computes only the partitions that are
 missing. Exit status 0 when every capture was processed; 2 when a capture
 was unreadable or corrupt (it is reported and skipped, the others are
-complete) or on wrong input.
+complete) or on wrong input. ``archive compress`` (:mod:`fmcw.archive.compress`)
+writes every raw capture of SRC compressed into DST, on the same engine.
 """
 
 from __future__ import annotations
@@ -51,6 +53,24 @@ def register(sub) -> None:
     add_chain_options(p)
     p.set_defaults(func=_process)
 
+    p = asub.add_parser(
+        "compress", help="captures -> lossless compressed captures (fmcw capture compress), on Dask or serially",
+        description="Compress every raw capture of SRC (files, or folders searched recursively) into DST at the "
+                    "same relative path and name, with its profile and sidecar (fmcw capture compress); packet "
+                    "logs, pcaps, compressed captures and all other files of a SRC folder are copied, so DST reads "
+                    "like SRC. One task per file, on a Dask cluster or in-process; a rerun skips what DST holds. "
+                    "Exit status 2 when a file could not be compressed (the others are done).")
+    p.add_argument("sources", nargs="+", metavar="SRC", help="captures, or folders searched for captures")
+    p.add_argument("-o", "--output", required=True, metavar="DST/", help="folder to write")
+    p.add_argument("--cfg", help="chirp profile for every capture (default: each capture's own)")
+    p.add_argument("--engine", choices=("dask", "serial"), default="dask",
+                   help="dask (default): a local cluster or --scheduler; serial: the same tasks in this process")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes of the local cluster "
+                   "(default: the cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_compress)
+
 
 def _process(args) -> int:
     from ..archive import chain_settings, find_captures, plan_archive, run_archive
@@ -82,6 +102,38 @@ def _process(args) -> int:
     print(f"fmcw archive process: {args.output}: " + "; ".join(notes), file=sys.stderr)
     for path, msg in res.failed.items():
         print(f"fmcw archive process: skipped {path}: {msg}", file=sys.stderr)
+    return 2 if res.failed else 0
+
+
+def _compress(args) -> int:
+    from ..archive.compress import compress_task, plan_compress
+    from ..archive.engine import run_archive
+    from ..errors import ParameterError
+
+    if args.engine == "serial" and (args.scheduler or args.workers):
+        raise ParameterError("--scheduler and --workers need --engine dask")
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers = {args.workers} is outside the allowed range [1, inf)")
+    tasks = plan_compress(args.sources, args.output, cfg=args.cfg)
+    if not tasks:
+        raise ParameterError(f"SRC {' '.join(args.sources)}: no files to compress")
+    try:
+        from pathlib import Path
+
+        Path(args.output).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"-o {args.output}: cannot create the folder: {exc.strerror or exc}") from None
+    res = run_archive(tasks, args.output, engine=args.engine, scheduler=args.scheduler, workers=args.workers,
+                      progress=not args.quiet, task_fn=compress_task)
+    done = [r for r in res.results if r["status"] == "done"]
+    comp = [r for r in done if not r["copied"]]
+    raw_b = sum(r["raw_bytes"] for r in comp)
+    comp_b = sum(r["compressed_bytes"] for r in comp)
+    ratio = f" ({raw_b} bytes in {comp_b}, {raw_b / comp_b:.3f}x)" if comp_b else ""
+    print(f"fmcw archive compress: {args.output}: {len(comp)} captures compressed{ratio}, "
+          f"{len(done) - len(comp)} files copied, {res.existing} already there", file=sys.stderr)
+    for path, msg in res.failed.items():
+        print(f"fmcw archive compress: failed {path}: {msg}", file=sys.stderr)
     return 2 if res.failed else 0
 
 

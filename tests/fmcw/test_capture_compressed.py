@@ -239,3 +239,55 @@ def test_simulated_person_compresses_1_8x_and_processes_the_same(tmp_path):
     a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
     keys = [k for k in a.files if k != "provenance"]
     assert keys and all(np.array_equal(a[k], b[k]) for k in keys)
+
+
+# ------------------------------------------------------------ every reader
+@pytest.fixture(scope="module")
+def sim_and_compressed(tmp_path_factory):
+    """A simulated walk (both radars, scene.json, skeleton.npz) and ``archive compress`` of it."""
+    root = tmp_path_factory.mktemp("arch")
+    sim = root / "sim"
+    assert main(["simulate", "--scene", "walk", "--frames", "4", "-o", str(sim), "--quiet"]) == 0
+    dst = root / "dst"
+    assert main(["archive", "compress", str(sim), "-o", str(dst), "--engine", "serial", "--quiet"]) == 0
+    return sim, dst
+
+
+def test_archive_compress_mirrors_the_folder(sim_and_compressed, capsys):
+    sim, dst = sim_and_compressed
+    names = sorted(p.relative_to(dst).as_posix() for p in dst.rglob("*") if p.is_file())
+    assert names == ["R-1/adc_data.bin", "R-1/adc_data.bin.cfg", "R-1/adc_data.bin.json", "R-2/adc_data.bin",
+                     "R-2/adc_data.bin.cfg", "R-2/adc_data.bin.json", "scene.json", "skeleton.npz"]
+    for r in ("R-1", "R-2"):
+        assert detect_format(dst / r / "adc_data.bin") == "compressed"
+        assert (dst / r / "adc_data.bin").stat().st_size * 1.8 < (sim / r / "adc_data.bin").stat().st_size
+    assert (dst / "skeleton.npz").read_bytes() == (sim / "skeleton.npz").read_bytes()
+    capsys.readouterr()
+    assert main(["archive", "compress", str(sim), "-o", str(dst), "--engine", "serial", "--quiet"]) == 0
+    assert "4 already there" in capsys.readouterr().err
+
+
+def test_archive_process_plot_export_and_replay_read_compressed(sim_and_compressed, tmp_path):
+    from fmcw.archive import read_archive
+
+    sim, dst = sim_and_compressed
+    tables = []
+    for src, out in ((sim, tmp_path / "a.parquet"), (dst, tmp_path / "b.parquet")):
+        assert main(["archive", "process", str(src), "-o", str(out), "--engine", "serial", "--quiet"]) == 0
+        tables.append(read_archive(out))
+    a, b = tables
+    cols = [c for c in a.column_names if c != "capture_id"]
+    assert a.num_rows > 0 and all(a.column(c).equals(b.column(c)) for c in cols)
+    comp = dst / "R-1" / "adc_data.bin"
+    assert main(["plot", str(comp), "--kind", "range-doppler", "-o", str(tmp_path / "rd.png")]) == 0
+    assert (tmp_path / "rd.png").stat().st_size > 1000
+    for src, npy in ((sim / "R-1" / "adc_data.bin", tmp_path / "a.npy"), (comp, tmp_path / "b.npy")):
+        assert main(["capture", "export", str(src), "-o", str(npy), "--quiet"]) == 0
+    assert np.array_equal(np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy"))
+    from live.sources import ReplaySource
+
+    rs = ReplaySource(dst)
+    (_, k, _, cap) = rs._streams["R-1"][2]
+    assert cap.format == "compressed"
+    with open_capture(sim / "R-1" / "adc_data.bin", rs.cfg) as raw:
+        assert np.array_equal(cap[k], raw[k])
