@@ -27,14 +27,15 @@ File layout (little-endian)::
         magic b"FZB1"   block number u32   raw bytes u64   payload bytes u64
         period words u32 (mean-chirp prediction; 0: none)   lag words u16 (previous-sample
         prediction; 0: none)   flags u8 (1: the raw bytes end in an odd byte)   that byte u8
-        CRC-32 of the raw bytes u32   CRC-32 of the 36 header bytes before it u32
+        CRC-32 of the payload u32   CRC-32 of the 36 header bytes before it u32
       payload: the mean chirp (period int16 words, when period > 0), then one zstd frame
 
 Every block but the last holds ``frames per block`` whole frames, so the
 stream position of block ``i`` is known even when blocks before it are
 damaged. A block whose header is damaged is skipped up to the next valid
-block header; a truncated last block and a block whose raw CRC-32 differs are
-reported with their frame range when read (:class:`CompressedBlockError`),
+block header; a truncated last block and a block whose payload CRC-32 differs are
+reported with their frame range when read (:class:`CompressedBlockError`;
+the payload's CRC-32 is checked before it is decoded),
 and all other frames stay readable.
 
 Examples
@@ -314,7 +315,7 @@ class CompressedWriter:
         payload, flags, tail = encode_block(raw, level=self.level, period_words=self.period_words,
                                             lag_words=self.lag_words, codec=self._codec)
         head = _BLOCK.pack(_BLOCK_MAGIC, self.n_blocks, len(raw), len(payload), self.period_words, self.lag_words,
-                           flags, tail, zlib.crc32(raw))
+                           flags, tail, zlib.crc32(payload))
         self._f.write(head + struct.pack("<I", zlib.crc32(head)))
         self._f.write(payload)
         self.n_blocks += 1
@@ -521,14 +522,14 @@ class CompressedStream:
             got = self._file.readinto(payload)
         if got != len(payload):
             raise self._error(k, "truncated (the file shrank while being read)")
+        if zlib.crc32(payload) != int(self._crc[k]):
+            raise self._error(k, "corrupt (its CRC-32 differs from the one written)")
         raw = int(self._raw[k])
         try:
             out = decode_block(payload, raw, period_words=int(self._period[k]), lag_words=int(self._lag[k]),
                                flags=int(self._flags[k]), tail_byte=int(self._tail[k]), codec=_zstd(DEFAULT_LEVEL))
         except ValueError as exc:
             raise self._error(k, f"corrupt ({exc})") from None
-        if zlib.crc32(out) != int(self._crc[k]):
-            raise self._error(k, "corrupt (its CRC-32 differs from the one written)")
         return out
 
     def block(self, k) -> np.ndarray:
