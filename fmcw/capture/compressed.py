@@ -186,8 +186,11 @@ def _mean_chirp(words: np.ndarray, period: int) -> np.ndarray:
 
 
 def _zstd(level):
-    import pyarrow as pa
-
+    try:
+        import pyarrow as pa
+    except ModuleNotFoundError as exc:
+        raise CaptureError(f"compressed captures need pyarrow's zstd ({exc}); install the extra: "
+                           "pip install 'mmwave-pose[archive]'") from None
     return pa.Codec("zstd", compression_level=int(level))
 
 
