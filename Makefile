@@ -17,7 +17,7 @@ DEMO := demo_out
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c constraints.txt -e '.[test,fftw,live,archive]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[test,fftw,live,archive,ros2,rerun]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -36,6 +36,7 @@ from .archive_cmd import register as register_archive
 from .capture_cmd import register as register_capture
 from .config_cmd import register as register_config
 from .data_cmd import register as register_data
+from .export_cmd import register as register_export
 from .process_cmd import register as register_process
 from .simulate_cmd import register as register_simulate
 
@@ -49,7 +50,8 @@ COMMANDS = (
     (("capture",), register_capture_record),  # fmcw capture record (hw: the DCA1000EVM)
     ((), register_simulate),  # fmcw simulate
     ((), register_process),  # fmcw process, fmcw plot
-    ((), register_archive),  # fmcw archive process (Dask or serial)
+    ((), register_archive),  # fmcw archive process | compress (Dask or serial)
+    ((), register_export),  # fmcw export (ROS 2 bags, Rerun recordings)
     ((), register_bench),  # fmcw bench NAME
     ((), register_pose),  # fmcw pose train | evaluate | compress | predict
     ((), register_hw),  # fmcw board ..., fmcw emulate ...

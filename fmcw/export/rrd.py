@@ -1,0 +1,109 @@
+"""A Rerun recording (``.rrd``) of radars, their points and range-Doppler maps, and skeletons (extra ``rerun``).
+
+Entities (timeline ``time``, the frames' times; Rerun's viewer opens the file):
+
+- ``world/<radar>``: the mounting (``Transform3D``: translation and rotation
+  from the radar's axes to the world's);
+- ``world/<radar>/points``: ``Points3D`` in the radar's axes, coloured by
+  radial velocity (blue towards the radar, red away, white at rest, full
+  colour at ``velocity_scale_mps``);
+- ``<radar>/range_doppler``: the range-Doppler map (the chain's detection
+  matrix, log2 power, range down, Doppler across with zero velocity in the
+  middle) as an image, when the input is a capture or a raw recording;
+- ``world/skeleton/joints`` and ``world/skeleton/bones``: ``Points3D`` and
+  ``LineStrips3D`` (one strip per bone).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FmcwError, ParameterError
+from .inputs import RadarInput, SkeletonInput
+
+__all__ = ["write_rerun", "velocity_colors"]
+
+
+def _need_rerun():
+    try:
+        import rerun  # noqa: F401
+    except ModuleNotFoundError as exc:
+        raise FmcwError(f"--format rerun needs rerun-sdk ({exc}); install the extra: "
+                        "pip install 'mmwave-pose[rerun]'") from None
+
+
+def velocity_colors(velocity_mps, scale_mps=2.0) -> np.ndarray:
+    """uint8 RGB ``(n, 3)``: white at 0, towards red for positive (away), towards blue for negative."""
+    v = np.clip(np.asarray(velocity_mps, np.float64) / float(scale_mps), -1.0, 1.0)
+    a = np.abs(v)
+    rgb = np.empty(v.shape + (3,), np.float64)
+    rgb[..., 0] = np.where(v > 0, 1.0, 1.0 - a)
+    rgb[..., 1] = 1.0 - a
+    rgb[..., 2] = np.where(v < 0, 1.0, 1.0 - a)
+    return np.round(rgb * 255).astype(np.uint8)
+
+
+def _rd_image(det) -> np.ndarray:
+    """The detection matrix as a viridis RGB image, zero Doppler in the middle column."""
+    from matplotlib import colormaps
+
+    d = np.fft.fftshift(np.asarray(det, np.float64), axes=1)
+    lo, hi = np.percentile(d, 1), d.max()
+    x = np.clip((d - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
+    return (colormaps["viridis"](x)[..., :3] * 255).astype(np.uint8)
+
+
+def write_rerun(items, out, *, start_ns=0, velocity_scale_mps=2.0, application_id="fmcw") -> dict:
+    """Write ``items`` (:func:`fmcw.export.inputs.read_inputs`) as the Rerun recording ``out`` (.rrd).
+
+    Returns
+    -------
+    dict
+        ``{"entities": {path: logged rows}}``.
+    """
+    _need_rerun()
+    import rerun as rr
+
+    from ..atomicio import atomic_path
+    from ..skeleton import BONES
+
+    out = Path(out)
+    if out.is_dir():
+        raise ParameterError(f"-o {out}: is a folder; a Rerun recording is one .rrd file")
+    counts = {}
+    with atomic_path(out, what="-o") as tmp:
+        rec = rr.RecordingStream(application_id, recording_id=f"fmcw-export-{os.getpid()}")
+        rec.save(str(tmp))
+
+        def at(t_s):
+            rec.set_time("time", timestamp=np.datetime64(int(start_ns + round(float(t_s) * 1e9)), "ns"))
+
+        for r in (i for i in items if isinstance(i, RadarInput)):
+            base = f"world/{r.name}"
+            if r.mounting is not None:
+                rec.log(base, rr.Transform3D(translation=np.asarray(r.mounting.position_m, np.float32),
+                                             mat3x3=np.asarray(r.mounting.rotation, np.float32)), static=True)
+            for k, c in enumerate(r.clouds):
+                at(c.timestamp_s)
+                p = c.points
+                rec.log(f"{base}/points", rr.Points3D(np.stack([p["x_m"], p["y_m"], p["z_m"]], axis=1),
+                                                      colors=velocity_colors(p["velocity_mps"], velocity_scale_mps),
+                                                      radii=0.03))
+                if r.rd_maps is not None:
+                    rec.log(f"{r.name}/range_doppler", rr.Image(_rd_image(r.rd_maps[k])))
+            counts[f"{base}/points"] = len(r.clouds)
+            if r.rd_maps is not None:
+                counts[f"{r.name}/range_doppler"] = len(r.rd_maps)
+        for k, s in enumerate(i for i in items if isinstance(i, SkeletonInput)):
+            base = "world/skeleton" + ("" if k == 0 else str(k))
+            for joints, t in zip(s.joints_m, s.times_s):
+                at(t)
+                rec.log(f"{base}/joints", rr.Points3D(joints, radii=0.04, colors=(60, 200, 60)))
+                rec.log(f"{base}/bones", rr.LineStrips3D([joints[[a, b]] for a, b in BONES], colors=(230, 230, 230)))
+            counts[f"{base}/joints"] = counts[f"{base}/bones"] = len(s.times_s)
+        rec.flush()
+        rec.disconnect()
+    return {"entities": counts}
