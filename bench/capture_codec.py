@@ -110,12 +110,11 @@ def _process_per_frame_ms(path, repeats) -> tuple:
 
 
 def _simulated(tmp: Path, frames: int) -> Path:
-    from fmcw.cli import main
+    """R-1 of ``fmcw simulate --scene walk --frames N`` (the packaged mm-Pose profile, seed 0)."""
+    from fmcw.config import load_config
+    from fmcw.simulate import run_simulation
 
-    if main(["simulate", "--scene", "walk", "--frames", str(frames), "-o", str(tmp / "sim"), "--quiet"]) != 0:
-        from ._worker import BenchError
-
-        raise BenchError("capture codec benchmark: fmcw simulate failed")
+    run_simulation(load_config(None), "walk", int(frames), 0, tmp / "sim")
     return tmp / "sim" / "R-1" / "adc_data.bin"
 
 

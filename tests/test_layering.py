@@ -29,7 +29,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("fmcw", "pose", "hw", "bench", "live")
 #: Imports that ``fmcw`` keeps out of module level (top-level module names).
-HEAVY = ("torch", "serial", "aiohttp", "dask", "distributed")
+HEAVY = ("torch", "serial", "aiohttp", "dask", "distributed", "rosbags", "rerun", "pyarrow")
 #: The other packages that a package's library modules may import (its command line may import anything).
 #: live -> bench is bench.pose.build_variant, the torch variants of a model that live's inference backends are.
 MAY_IMPORT = {"fmcw": (), "pose": ("fmcw",), "hw": ("fmcw",), "bench": ("fmcw", "pose", "hw", "live"),

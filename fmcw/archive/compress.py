@@ -81,7 +81,8 @@ def plan_compress(sources, out_dir, *, cfg=None) -> list:
             except CaptureError:
                 fmt = None
             rel = q.relative_to(root).as_posix()
-            raw = fmt in ("studio", "cli")
+            # a file named on the command line is compressed (or refused); one found in a folder may be copied
+            raw = fmt in ("studio", "cli") or not p.is_dir()
             if raw:
                 from ..capture.files import cli_paths, studio_paths
 
@@ -114,14 +115,21 @@ def compress_task(task: CompressTask, out_dir) -> dict:
             "damaged_frames": 0, "copied": task.copy}
     if dst.exists() and (task.copy or sidecar_path(dst).exists()):
         return dict(base, status="exists", seconds=0.0)
+    made = [d for d in [dst.parent, *dst.parent.parents] if not d.exists()][::-1]
     try:
-        dst.parent.mkdir(parents=True, exist_ok=True)
+        for d in made:
+            d.mkdir(exist_ok=True)
         if task.copy:
             shutil.copyfile(task.capture_path, dst)
             return dict(base, status="done", raw_bytes=dst.stat().st_size, compressed_bytes=dst.stat().st_size,
                         seconds=time.perf_counter() - t0)
         doc = compress_capture(task.capture_path, dst, task.cfg, written_by="fmcw archive compress")
     except (FmcwError, OSError) as exc:
+        for d in reversed(made):  # the folders this task made, if nothing else went into them
+            try:
+                d.rmdir()
+            except OSError:
+                break
         return dict(base, status="error", error=str(exc), seconds=time.perf_counter() - t0)
     return dict(base, status="done", raw_bytes=doc["original"]["stream_bytes"],
                 compressed_bytes=doc["compressed_bytes"], seconds=time.perf_counter() - t0)

@@ -117,14 +117,9 @@ def _compress(args) -> int:
     tasks = plan_compress(args.sources, args.output, cfg=args.cfg)
     if not tasks:
         raise ParameterError(f"SRC {' '.join(args.sources)}: no files to compress")
-    try:
-        from pathlib import Path
-
-        Path(args.output).mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"-o {args.output}: cannot create the folder: {exc.strerror or exc}") from None
     res = run_archive(tasks, args.output, engine=args.engine, scheduler=args.scheduler, workers=args.workers,
                       progress=not args.quiet, task_fn=compress_task)
+    _refuse_if_none_usable([t.capture_path for t in tasks], res.failed)
     done = [r for r in res.results if r["status"] == "done"]
     comp = [r for r in done if not r["copied"]]
     raw_b = sum(r["raw_bytes"] for r in comp)

@@ -47,7 +47,10 @@ def _export(args) -> int:
     if args.start_utc is not None:
         from ..simulate.sidecar import parse_utc
 
-        start_ns = int(round(parse_utc(args.start_utc).timestamp() * 1e9))
+        import datetime as dt
+
+        since = parse_utc(args.start_utc) - dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
+        start_ns = (since.days * 86400 + since.seconds) * 10**9 + since.microseconds * 1000  # exact, no float
     if args.format == "rerun" and args.topic_prefix:
         raise ParameterError("--topic-prefix names ROS 2 topics: it needs --format ros2")
     items = read_inputs(args.inputs, cfg=args.cfg)
