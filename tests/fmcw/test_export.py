@@ -168,3 +168,69 @@ def test_bad_input_exits_2_with_one_line(sim, tmp_path, capsys, case):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and want in err[0], err
     assert not out.exists()
+
+
+def _live_recording(folder, sim, raw):
+    """A ``fmcw live --record`` folder written by live's own Recorder: both radars (points in world axes, or raw
+    ADC frames) and skeletons."""
+    from types import SimpleNamespace
+
+    from fmcw.capture import open_capture_with_profile
+    from live.record import Recorder
+
+    mounts = {"R-1": Mounting(position_m=(0.0, 0.0, 1.0)), "R-2": Mounting(position_m=(0.1, 0.0, 1.0),
+                                                                            roll_deg=-90.0)}
+    caps = {r: open_capture_with_profile(sim["sim"] / r / "adc_data.bin") for r in ("R-1", "R-2")}
+    source = SimpleNamespace(raw=raw, cfg=caps["R-1"][1].config if raw else None, world=not raw, mountings=mounts,
+                             describe=lambda: {"kind": "test"})
+    rec = Recorder(folder, source)
+    clouds = {"R-1": load_npz(sim["r1"]), "R-2": load_npz(sim["r2"])}
+    for k, t in enumerate(sim["times"]):
+        for r in ("R-1", "R-2"):
+            adc = caps[r][0][k] if raw else None
+            cloud = None if raw else clouds[r][k]
+            if not raw and r == "R-1":  # stored in world axes: R-1 sits 1 m up
+                pts = cloud.points.copy()
+                pts["z_m"] += 1.0
+                cloud = type(cloud)(pts, cloud.frame, cloud.timestamp_s)
+            rec.frame(SimpleNamespace(radar=r, frame=k, timestamp_s=float(t), adc=adc, cloud=cloud))
+        rec.skeleton({"frame": k, "timestamp_s": float(t), "joints_m": sim["joints"][k]})
+    rec.close()
+    for cap, _ in caps.values():
+        cap.close()
+    return folder
+
+
+def test_live_record_folder_to_ros2(sim, tmp_path):
+    live = _live_recording(tmp_path / "live", sim, raw=False)
+    bag = tmp_path / "bag"
+    assert main(["export", str(live), "--format", "ros2", "-o", str(bag), "--quiet"]) == 0
+    msgs = _read_bag(bag)
+    assert set(msgs) == {"/tf_static", "/r1/ti_mmwave/radar_scan_pcl", "/r2/ti_mmwave/radar_scan_pcl", "/skeleton"}
+    for r, src in (("/r1", sim["r1"]), ("/r2", sim["r2"])):
+        got = msgs[r + "/ti_mmwave/radar_scan_pcl"]
+        clouds = load_npz(src)
+        assert len(got) == len(clouds) == 5
+        a = np.frombuffer(got[2][1].data.tobytes(), "<f4").reshape(-1, 5)
+        p = clouds[2].points
+        want = np.stack([p["x_m"], p["y_m"], p["z_m"]], axis=1).astype(np.float64)
+        if r == "/r2":
+            want = Mounting(position_m=(0.1, 0.0, 1.0), roll_deg=-90.0).world_to_board(want)
+        np.testing.assert_allclose(a[:, :3], want, atol=1e-5)
+    (_, tf, _), = msgs["/tf_static"]
+    r1 = next(x for x in tf.transforms if x.child_frame_id == "ti_mmwave_r1").transform.translation
+    assert (r1.x, r1.y, r1.z) == (0.0, 0.0, 1.0)
+    assert len(msgs["/skeleton"]) == 5
+
+
+def test_raw_live_record_folder_to_rerun(sim, tmp_path):
+    rr = pytest.importorskip("rerun", reason="the rerun extra (rerun-sdk) is not installed")
+    live = _live_recording(tmp_path / "live", sim, raw=True)
+    out = tmp_path / "live.rrd"
+    assert main(["export", str(live), "--format", "rerun", "-o", str(out), "--quiet"]) == 0
+    rows = {}
+    for c in rr.chunk.RrdReader(out).stream().to_chunks():
+        rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
+    for r in ("R-1", "R-2"):
+        assert rows[f"/world/{r}/points"] == rows[f"/{r}/range_doppler"] == 5
+        assert rows[f"/world/{r}"] == 1  # the mounting
