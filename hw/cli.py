@@ -334,6 +334,11 @@ def record_handler(args) -> int:
     from .board import Board
     from .dca1000 import DCA1000, DataReceiver, record
 
+    if args.compress and args.format != "studio":
+        from fmcw.errors import ParameterError
+
+        raise ParameterError(f"--compress writes the raw stream compressed: leave out --format {args.format}")
+    fmt = "compressed" if args.compress else args.format
     cfg = _load_cfg(args.cfg)
     board = None
     if args.port:
@@ -348,7 +353,7 @@ def record_handler(args) -> int:
                 DCA1000(args.dca_ip, args.host_ip, config_port=args.config_port,
                         host_config_port=args.host_config_port, timeout_s=args.timeout) as dca:
             result = record(args.output, cfg, n_frames=args.frames, duration_s=args.seconds, dca=dca,
-                            receiver=rx, board=board, format=args.format, packet_delay_us=args.packet_delay_us,
+                            receiver=rx, board=board, format=fmt, packet_delay_us=args.packet_delay_us,
                             lanes=args.lanes, first_packet_timeout_s=args.first_packet_timeout,
                             max_file_bytes=_max_file_bytes(args.max_file_mb))
     finally:
@@ -378,6 +383,9 @@ def add_record_parser(capture_sub) -> None:
     p.add_argument("--frames", type=int, help="frames to record (default: the profile's frame count)")
     p.add_argument("--seconds", type=float, help="record for this long instead")
     p.add_argument("--format", default="studio", choices=("studio", "cli", "packets", "pcap"))
+    p.add_argument("--compress", action="store_true",
+                   help="write the raw stream compressed while receiving (adc_data.fmcwz, fmcw capture compress's "
+                        "format; needs the profile; not with --format other than studio)")
     p.add_argument("--max-file-mb", type=float, default=1024.0,
                    help="studio/cli: split into files of this many MiB, like the TI tools (default 1024)")
     p.add_argument("--dca-ip", default=DEFAULT_DCA_IP, help="DCA1000 address (default: %(default)s)")

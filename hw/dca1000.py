@@ -1041,7 +1041,7 @@ class DataReceiver:
                 first_packet_timeout_s: float = 5.0, idle_timeout_s: float = 1.0,
                 drain_s: float = 0.05, packet_log=None, max_seq_gap: int = 1 << 24,
                 batch: bool = True, format: str = "studio", max_file_bytes: int | None = None,
-                max_loss_bytes: int | None = None) -> ReceiveStats:
+                max_loss_bytes: int | None = None, writer=None) -> ReceiveStats:
         """Receive into ``path`` (raw byte stream, the layout of ``adc_data.bin``; None: none).
 
         Stops when ``max_bytes`` of ADC data have arrived (then waits
@@ -1070,6 +1070,11 @@ class DataReceiver:
             one file), named as mmWave Studio (``"studio"``: ``adc_data.bin``,
             ``adc_data_1.bin``, ...) or the DCA1000 CLI (``"cli"``:
             ``<prefix>_Raw_0.bin``, ...) name them; ``stats.files`` lists them.
+        writer : object, optional
+            Write into this instead of a :class:`fmcw.capture.files.RawWriter`
+            of ``path``: anything with its ``write_at``, ``paths`` and
+            ``close(size)`` (``fmcw capture record --compress`` gives a
+            :class:`fmcw.capture.compressed.CompressingWriter`).
         max_loss_bytes : int, optional
             Most bytes that may be lost (zero-filled) in all (default
             :func:`fmcw.limits.current_limits`, ``--max-loss``). Past it the
@@ -1081,8 +1086,9 @@ class DataReceiver:
             raise ParameterError(f"max_bytes = {max_bytes} is outside the allowed range [1, inf)")
         if max_loss_bytes is None:
             max_loss_bytes = current_limits().max_loss_bytes
-        writer = (RawWriter(path, format, max_file_bytes, chunk_bytes=_WRITE_CHUNK_BYTES)
-                  if path is not None else None)
+        if writer is None:
+            writer = (RawWriter(path, format, max_file_bytes, chunk_bytes=_WRITE_CHUNK_BYTES)
+                      if path is not None else None)
         st = _RxState(writer, max_bytes, max_seq_gap, packet_log, link_rate_bps=self.link_rate_bps,
                       max_loss_bytes=max_loss_bytes)
         st.stats.rcvbuf_bytes = self.rcvbuf_bytes
@@ -1245,7 +1251,7 @@ class RecordResult:
 
 def _capture_name(fmt: str) -> str:
     return {"studio": "adc_data.bin", "cli": "adc_data_Raw_0.bin", "packets": "adc_data.dcapkt",
-            "pcap": "adc_data.pcap"}[fmt]
+            "pcap": "adc_data.pcap", "compressed": "adc_data.fmcwz"}[fmt]
 
 
 def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float | None = None,
@@ -1283,12 +1289,14 @@ def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float 
     board : hw.board.Board, optional
         If given, ``sensorStart`` is sent after record start and
         ``sensorStop`` at the end.
-    format : {"studio", "cli", "packets", "pcap"}
+    format : {"studio", "cli", "packets", "pcap", "compressed"}
         Capture format of :mod:`fmcw.capture`: the raw stream
         (``adc_data.bin`` or ``adc_data_Raw_0.bin``, lost packets
         zero-filled) or the packet log (``adc_data.dcapkt``, every datagram
         as received) are written while receiving; pcap (``adc_data.pcap``)
-        is converted from a packet log afterwards.
+        is converted from a packet log afterwards; ``"compressed"``
+        (``adc_data.fmcwz``, needs ``cfg``) is the raw stream compressed while
+        receiving (:class:`fmcw.capture.compressed.CompressingWriter`).
     max_file_bytes : int, optional
         ``"studio"`` and ``"cli"``: split the stream into files of this size,
         as both TI tools do (default
@@ -1326,7 +1334,11 @@ def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float 
         receiver.source = dca.data_source  # data only from where the card answers
         options = {"max_bytes": max_bytes, "duration_s": duration_s, "first_packet_timeout_s": first_packet_timeout_s,
                    "idle_timeout_s": idle_timeout_s}
-        if stream_path is not None:
+        writer = None
+        if format == "compressed":
+            writer = _compressing_writer(stream_path, cfg)
+            options.update(writer=writer)
+        elif stream_path is not None:
             options.update(format=format, max_file_bytes=max_file_bytes)
         join_s = duration_s + first_packet_timeout_s + 5.0 if duration_s is not None else None
         t_start_utc = time.time()
@@ -1366,9 +1378,16 @@ def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float 
         from fmcw.capture import write_capture_profile
 
         names = meta["capture"]["files"]
+        extra = {"record": sidecar.name}
+        if writer is not None:  # what --decompress restores and checks: the stream as a Studio capture would hold it
+            extra["compressed"] = writer.summary()
+            if writer.dropped_bytes:
+                meta["notes"].append(f"{writer.dropped_bytes} bytes of packets that came after their block was "
+                                     "compressed were not written (they read as zeros)")
         side = write_capture_profile(out_dir / names[0], cfg, capture_format=format, files=[out_dir / n for n in names],
                                      n_frames=meta["n_complete_frames"], device=cfg.device,
-                                     written_by="fmcw capture record", extra={"record": sidecar.name})
+                                     stream_bytes=writer.raw_bytes if writer is not None else None,
+                                     written_by="fmcw capture record", extra=extra)
         meta["profile"] = {"file": f"{names[0]}.cfg", "sidecar": side.name}
     else:
         meta["profile"] = None
@@ -1379,10 +1398,23 @@ def record(out_dir, cfg=None, *, n_frames: int | None = None, duration_s: float 
     return RecordResult(path, sidecar, stats, meta["dca1000"]["fpga_version"], n_frames, format)
 
 
+def _compressing_writer(path, cfg):
+    """The writer of ``record(format="compressed")``: per-TX mean-chirp prediction, as ``capture compress``."""
+    from fmcw.capture.compressed import CompressingWriter
+    from fmcw.capture.compression import DEFAULT_PREDICTION, prediction_words
+    from fmcw.capture.layout import FrameLayout
+
+    lay = FrameLayout.from_config(cfg)
+    period, lag = prediction_words(lay, lay.lane, DEFAULT_PREDICTION)
+    return CompressingWriter(path, lay.frame_bytes, period_words=period, lag_words=lag)
+
+
 def _record_length(cfg, n_frames, duration_s, format) -> tuple:
     """``(n_frames, frame_bytes, max_bytes)`` of a :func:`record`, its arguments checked."""
-    if format not in ("studio", "cli", "packets", "pcap"):
-        raise ParameterError(f"format = {format!r} is not one of 'studio', 'cli', 'packets', 'pcap'")
+    if format not in ("studio", "cli", "packets", "pcap", "compressed"):
+        raise ParameterError(f"format = {format!r} is not one of 'studio', 'cli', 'packets', 'pcap', 'compressed'")
+    if format == "compressed" and cfg is None:
+        raise ParameterError("format = 'compressed' needs cfg: blocks hold whole frames of the profile")
     frame_bytes = int(cfg.frame_bytes) if cfg is not None else None
     if n_frames is None and duration_s is None and cfg is not None and cfg.n_frames:
         n_frames = int(cfg.n_frames)
@@ -1401,7 +1433,7 @@ def _capture_paths(out_dir: Path, format: str) -> tuple:
     log itself; ``"pcap"`` is converted from a temporary packet log afterwards.
     """
     path = out_dir / _capture_name(format)
-    if format in ("studio", "cli"):
+    if format in ("studio", "cli", "compressed"):
         return path, path, None
     return path, None, (path if format == "packets" else out_dir / "adc_data.dcapkt.tmp")
 

@@ -53,6 +53,7 @@ Examples
 
 from __future__ import annotations
 
+import hashlib
 import struct
 import threading
 import zlib
@@ -61,7 +62,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from ..errors import CaptureError, ParameterError
+from ..errors import CaptureError, FmcwError, ParameterError
 from .streams import file_size, open_raw
 
 __all__ = [
@@ -70,6 +71,7 @@ __all__ = [
     "DEFAULT_LEVEL",
     "CompressedBlockError",
     "CompressedWriter",
+    "CompressingWriter",
     "CompressedStream",
     "encode_block",
     "decode_block",
@@ -599,3 +601,165 @@ class CompressedStream:
                 self._file = None
         self._cache = None
         self._cache_k = -1
+
+
+class CompressingWriter:
+    """:class:`~fmcw.capture.files.RawWriter`'s interface, writing a compressed capture while data arrives.
+
+    For the DCA1000 receiver (:class:`hw.dca1000.DataReceiver`, ``fmcw
+    capture record --compress``): :meth:`write_at` places bytes at any
+    stream offset into the open blocks (never-written bytes are zeros, like
+    lost packets in a raw capture); a block is sealed, compressed and written
+    by a background thread once the stream has moved ``window_bytes`` past
+    it (packets arrive only slightly out of order). Bytes that arrive for a
+    block already sealed cannot be placed: they are counted in
+    :attr:`dropped_bytes` (the recording says so). The thread compresses
+    with zstd and numba kernels that release the interpreter lock.
+
+    Parameters
+    ----------
+    path : path-like
+    frame_bytes, level, period_words, lag_words, block_frames
+        As for :class:`CompressedWriter`.
+    window_bytes : int
+        How far behind the newest byte a block stays open (default 32 MiB, at
+        least two blocks).
+
+    Attributes
+    ----------
+    size : int
+        Stream length so far (the end of the furthest byte written).
+    paths, removed : list of Path
+        The file written; nothing removed (RawWriter's interface).
+    dropped_bytes : int
+    raw_bytes, written_bytes : int
+        After :meth:`close`: stream bytes, and the file's size.
+    sha256 : str or None
+        After :meth:`close`: SHA-256 of the stream (what ``--decompress`` restores).
+    """
+
+    QUEUED_BLOCKS = 16
+
+    def __init__(self, path, frame_bytes, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, block_frames=None,
+                 window_bytes=32 << 20):
+        import queue
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._w = CompressedWriter(self.path, frame_bytes, level=level, period_words=period_words,
+                                   lag_words=lag_words, block_frames=block_frames)
+        self.block_bytes = self._w.block_bytes
+        self.window_blocks = max(2, -(-int(window_bytes) // self.block_bytes))
+        self.paths = [self.path]
+        self.removed = []
+        self.size = 0
+        self.error = None
+        self.dropped_bytes = 0
+        self.raw_bytes = self.written_bytes = 0
+        self.sha256 = None
+        self._open = {}
+        self._next_seal = 0
+        self._closed = False
+        self._sha = hashlib.sha256()
+        self._queue = queue.Queue(maxsize=self.QUEUED_BLOCKS)
+        self._thread = threading.Thread(target=self._drain, name="compressing-writer", daemon=True)
+        self._thread.start()
+
+    def write(self, data) -> None:
+        """Append bytes at :attr:`size`."""
+        self.write_at(self.size, data)
+
+    def write_at(self, offset: int, data) -> None:
+        """Put ``data`` (bytes-like, or a 2-D uint8 array whose rows go back to back) at stream byte ``offset``."""
+        if offset < 0:
+            raise ParameterError(f"offset = {offset} is outside the allowed range [0, inf)")
+        if isinstance(data, np.ndarray):
+            flat = np.ascontiguousarray(data).reshape(-1).view(np.uint8)
+        else:
+            mv = memoryview(data)
+            flat = np.frombuffer(mv if mv.c_contiguous else mv.tobytes(), np.uint8)
+        bb = self.block_bytes
+        end = offset + flat.size
+        pos = offset
+        while pos < end:
+            k = pos // bb
+            lo = k * bb
+            take = min(end, lo + bb) - pos
+            if k < self._next_seal:
+                self.dropped_bytes += take
+            else:
+                buf = self._open.get(k)
+                if buf is None:
+                    buf = self._open[k] = np.zeros(bb, np.uint8)
+                buf[pos - lo: pos - lo + take] = flat[pos - offset: pos - offset + take]
+            pos += take
+        if end > self.size:
+            self.size = end
+        newest = (self.size - 1) // bb
+        while self._next_seal <= newest - self.window_blocks:
+            self._seal(self._next_seal, bb)
+
+    def _seal(self, k, n) -> None:
+        buf = self._open.pop(k, None)
+        if buf is None:
+            buf = np.zeros(self.block_bytes, np.uint8)
+        self._queue.put(buf[:n])
+        self._next_seal = k + 1
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self.error is None:
+                try:
+                    self._sha.update(item)
+                    self._w.write(item)
+                except (OSError, FmcwError) as exc:  # disk full and the like: raised by close()
+                    self.error = exc
+
+    def close(self, size: int | None = None) -> None:
+        """Seal what is open, cut at ``size`` bytes (default :attr:`size`), wait for the thread, close the file.
+
+        Raises
+        ------
+        CaptureError
+            Writing failed, or ``size`` falls inside blocks already written.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        size = self.size if size is None else int(size)
+        bb = self.block_bytes
+        if size < self._next_seal * bb and self.error is None:
+            self.error = f"cut at {size} bytes, inside blocks already written ({self._next_seal * bb} bytes)"
+        for k in range(self._next_seal, -(-size // bb)):
+            self._seal(k, min(bb, size - k * bb))
+        self._open.clear()
+        self._queue.put(None)
+        self._thread.join()
+        try:
+            self._w.close()
+        except OSError as exc:
+            self.error = self.error or exc
+        self.size = size
+        self.raw_bytes, self.written_bytes = self._w.raw_bytes, self._w.written_bytes
+        self.sha256 = self._sha.hexdigest()
+        if self.error is not None:
+            raise CaptureError(f"{self.path}: writing the compressed capture failed: {self.error}")
+
+    def summary(self, predict="mean-chirp") -> dict:
+        """After :meth:`close`: the sidecar's ``"compressed"`` object, as ``fmcw capture compress`` writes it
+        (the original is the stream a Studio ``adc_data.bin`` would hold)."""
+        return {"codec": CODEC_NAME, "zstd_level": self._w.level, "predict": predict, "blocks": self._w.n_blocks,
+                "frames_per_block": self._w.block_frames, "compressed_bytes": self.written_bytes,
+                "ratio": round(self.raw_bytes / self.written_bytes, 4) if self.written_bytes else None,
+                "original": {"format": "studio", "files": ["adc_data.bin"], "stream_bytes": self.raw_bytes,
+                             "sha256": self.sha256},
+                "dropped_late_bytes": self.dropped_bytes}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

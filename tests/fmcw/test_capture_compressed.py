@@ -291,3 +291,31 @@ def test_archive_process_plot_export_and_replay_read_compressed(sim_and_compress
     assert cap.format == "compressed"
     with open_capture(sim / "R-1" / "adc_data.bin", rs.cfg) as raw:
         assert np.array_equal(cap[k], raw[k])
+
+
+def test_compressing_writer_takes_packets_in_any_order(tmp_path):
+    from fmcw.capture.compressed import CompressingWriter
+
+    rng = np.random.default_rng(7)
+    fb = 4096
+    raw = rng.normal(0, 50, 6 * fb // 2 + 100).astype(np.int16).view(np.uint8)
+    pieces = [(lo, raw[lo:lo + 1000]) for lo in range(0, raw.size, 1000)]
+    order = list(range(len(pieces)))
+    for i in range(0, len(order) - 1, 3):  # neighbours swapped: packets slightly out of order
+        order[i], order[i + 1] = order[i + 1], order[i]
+    lost = order.pop(5)  # one packet never comes: zeros, as in a raw capture
+    path = tmp_path / "rec.fmcwz"
+    w = CompressingWriter(path, fb, block_frames=1, window_bytes=2 * fb)
+    for i in order:
+        lo, data = pieces[i]
+        w.write_at(lo, memoryview(data.tobytes()) if i % 2 or data.size % 20 else data.reshape(-1, 20))
+    late_lo, late = pieces[0]
+    w.write_at(late_lo, late)  # block 0 is sealed by now: counted, not written
+    w.close()
+    want = raw.copy()
+    lo, data = pieces[lost]
+    want[lo:lo + data.size] = 0
+    s = CompressedStream(path)
+    assert s.read(0, s.end).tobytes() == want.tobytes()
+    assert w.dropped_bytes == late.size and w.sha256 == hashlib.sha256(want.tobytes()).hexdigest()
+    s.close()

@@ -385,7 +385,7 @@ def test_record_and_read_back_equal_to_what_was_sent(tmp_path):
 
     cfg = RadarConfig.default().replace(n_loops=8, n_samples=64)
     frames = [simulate_frame(cfg, point_target(2.0 + 0.1 * k, 0.5, 10.0), frame_index=k, seed=1) for k in range(3)]
-    for fmt in ("studio", "cli", "packets", "pcap"):
+    for fmt in ("studio", "cli", "packets", "pcap", "compressed"):
         out = tmp_path / fmt
         with DataReceiver(LOCAL, 0) as rx:
             with EmulatedDCA1000(frames=frames, cfg=cfg, data_address=rx.address, rate_mbps=100) as emu:
@@ -402,6 +402,13 @@ def test_record_and_read_back_equal_to_what_was_sent(tmp_path):
         meta = json.loads(result.sidecar.read_text())
         assert meta["n_complete_frames"] == 3 and meta["dca1000"]["fpga_version"] == "2.8"
         assert meta["capture"]["format"] == fmt and "profileCfg" in meta["config"]["text"]
+    # compressed while receiving: --decompress gives the Studio recording's bytes, checked by the sidecar's SHA-256
+    from fmcw.cli import main
+
+    back = tmp_path / "back.bin"
+    assert main(["capture", "compress", str(tmp_path / "compressed" / "adc_data.fmcwz"), "--decompress",
+                 "-o", str(back), "--quiet"]) == 0
+    assert back.read_bytes() == (tmp_path / "studio" / "adc_data.bin").read_bytes()
 
 
 @pytest.mark.parametrize("fmt, names", [("studio", ["rx.bin", "rx_1.bin", "rx_2.bin"]),
@@ -441,7 +448,7 @@ def test_record_with_losses_reports_them(tmp_path):
     rng = np.random.default_rng(2)
     shape = (cfg.n_loops, cfg.n_tx, cfg.n_rx, cfg.n_samples, 2)
     frames = [rng.integers(-2000, 2000, shape).astype(np.int16) for _ in range(2)]
-    for fmt in ("studio", "packets"):
+    for fmt in ("studio", "packets", "compressed"):
         with DataReceiver(LOCAL, 0) as rx:
             with EmulatedDCA1000(frames=frames, cfg=cfg, data_address=rx.address, rate_mbps=100,
                                  faults=Faults(drop={4}, duplicate={6}, reorder={8})) as emu:
