@@ -30,6 +30,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--repeats", type=int, default=1, help="runs per rate (default: %(default)s)")
     parser.add_argument("--rcvbuf-mib", type=float, default=64.0,
                         help="receive buffer asked for, MiB (default: %(default)s)")
+    parser.add_argument("--compress", action="store_true",
+                        help="receive as fmcw capture record --compress does (compressed while receiving; the "
+                             "emulated card then sends a simulated person's ADC data instead of random bytes)")
     parser.add_argument("--codec", action="store_true",
                         help="measure compressed captures instead (ratio per codec, decode MB/s per core, process "
                              "time per frame raw vs compressed; bench/capture_codec.py)")
@@ -40,12 +43,13 @@ def add_arguments(parser) -> None:
                         help="--codec: frames of the simulated person (default: %(default)s)")
 
 
-def _emulator_process(ready, stop, data_address, rate_mbps, conn):
+def _emulator_process(ready, stop, data_address, rate_mbps, conn, stream=None):
     import numpy as np
 
     from hw.emulator import EmulatedDCA1000
 
-    stream = np.random.default_rng(0).integers(0, 256, 16 << 20, dtype=np.uint8).tobytes()
+    if stream is None:
+        stream = np.random.default_rng(0).integers(0, 256, 16 << 20, dtype=np.uint8).tobytes()
     emu = EmulatedDCA1000(stream, data_address=data_address, rate_mbps=rate_mbps, repeat=True)
     emu.start()
     conn.send(emu.address)
@@ -55,7 +59,29 @@ def _emulator_process(ready, stop, data_address, rate_mbps, conn):
     conn.send((emu.bytes_sent, emu.send_seconds))
 
 
-def _one_run(rate_mbps: float, seconds: float, rcvbuf_bytes: int) -> dict:
+def _simulated_stream(tmp) -> tuple:
+    """(ADC bytes of a simulated walk, its profile) for ``--compress``: radar data, not random bytes."""
+    from pathlib import Path
+
+    from fmcw.config import load_config
+    from fmcw.simulate import run_simulation
+
+    cfg = load_config(None)
+    run_simulation(cfg, "walk", 16, 0, Path(tmp) / "sim")
+    return (Path(tmp) / "sim" / "R-1" / "adc_data.bin").read_bytes(), cfg
+
+
+def _compressing_writer(path, cfg):
+    from fmcw.capture.compressed import CompressingWriter
+    from fmcw.capture.compression import DEFAULT_PREDICTION, prediction_words
+    from fmcw.capture.layout import FrameLayout
+
+    lay = FrameLayout.from_config(cfg)
+    period, lag = prediction_words(lay, lay.lane, DEFAULT_PREDICTION)
+    return CompressingWriter(path, lay.frame_bytes, period_words=period, lag_words=lag)
+
+
+def _one_run(rate_mbps: float, seconds: float, rcvbuf_bytes: int, sim=None) -> dict:
     from hw.dca1000 import DCA1000, DataReceiver
 
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
@@ -64,8 +90,10 @@ def _one_run(rate_mbps: float, seconds: float, rcvbuf_bytes: int) -> dict:
         rx = DataReceiver("127.0.0.1", 0, rcvbuf_bytes=rcvbuf_bytes)
         ready, stop = ctx.Event(), ctx.Event()
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_emulator_process, args=(ready, stop, rx.address, rate_mbps, child), daemon=True)
+        proc = ctx.Process(target=_emulator_process, args=(ready, stop, rx.address, rate_mbps, child,
+                                                            None if sim is None else sim[0]), daemon=True)
         proc.start()
+        writer = None
         try:
             if not ready.wait(30):
                 from ._worker import BenchError
@@ -76,9 +104,10 @@ def _one_run(rate_mbps: float, seconds: float, rcvbuf_bytes: int) -> dict:
             with DCA1000(address[0], "127.0.0.1", config_port=address[1], host_config_port=0, timeout_s=2.0) as dca:
                 dca.setup(packet_delay_us=5)
                 dca.start_record()
+                writer = None if sim is None else _compressing_writer(os.path.join(tmp, "adc_data.fmcwz"), sim[1])
                 stats = rx.receive(os.path.join(tmp, "adc_data.bin"), max_bytes=n_bytes,
                                    first_packet_timeout_s=10.0, idle_timeout_s=0.5,
-                                   duration_s=seconds * 4 + 5)
+                                   duration_s=seconds * 4 + 5, writer=writer)
                 dca.stop_record()
         finally:
             stop.set()
@@ -95,6 +124,8 @@ def _one_run(rate_mbps: float, seconds: float, rcvbuf_bytes: int) -> dict:
         "late_packets": int(stats.late_packets),
         "packets": int(stats.packets),
         "rcvbuf_bytes": int(stats.rcvbuf_bytes),
+        "compressed_ratio": (round(writer.raw_bytes / writer.written_bytes, 3)
+                             if writer is not None and writer.written_bytes else None),
     }
 
 
@@ -104,15 +135,18 @@ def run(args) -> dict:
 
         return run_codec(args)
     runs = []
-    for rate in args.rates:
-        for _ in range(max(1, args.repeats)):
-            runs.append(_one_run(rate, args.seconds, int(args.rcvbuf_mib * (1 << 20))))
-            time.sleep(0.2)
+    with tempfile.TemporaryDirectory(prefix="fmcw-bench-sim-") as tmp:
+        sim = _simulated_stream(tmp) if getattr(args, "compress", False) else None
+        for rate in args.rates:
+            for _ in range(max(1, args.repeats)):
+                runs.append(_one_run(rate, args.seconds, int(args.rcvbuf_mib * (1 << 20)), sim))
+                time.sleep(0.2)
     lossless = [r["received_mbps"] for r in runs if r["lost_packets"] == 0 and r["packets"] > 0]
     return {
         "max_lossless_mbps": max(lossless) if lossless else 0.0,
         "target_mbps": 700.0,
         "runs_with_loss": sum(1 for r in runs if r["lost_packets"]),
+        "compressed": bool(getattr(args, "compress", False)),
         "runs": runs,
     }
 
@@ -122,7 +156,8 @@ def format_result(result: dict) -> str:
         from .capture_codec import format_codec
 
         return format_codec(result)
-    lines = [f"max loss-free receive rate: {result['max_lossless_mbps']:.1f} Mbit/s (target 700); "
+    lines = [f"max loss-free receive rate{' (compressed while receiving)' if result.get('compressed') else ''}: "
+             f"{result['max_lossless_mbps']:.1f} Mbit/s (target 700); "
              f"{result.get('runs_with_loss', 0)} of {len(result['runs'])} runs lost packets"]
     for r in result["runs"]:
         lines.append(f"  offered {r['offered_mbps']:7.1f}  sent {r.get('sent_mbps', 0):7.1f}  "
