@@ -1,4 +1,4 @@
-"""Fuzzed captures: truncated and mutated Studio, CLI, packet-log, pcap and pcapng files, and hostile packets.
+"""Fuzzed captures: truncated and mutated Studio, CLI, packet-log, pcap, pcapng and compressed files, hostile packets.
 
 Every input ends in an FmcwError or in a bounded correct answer: the stream a
 capture reports is never longer than what its file carries plus the loss limit,
@@ -65,7 +65,8 @@ def _synthetic_bases(folder: Path, rng):
     out = []
     for fmt, name, kw in (("studio", "adc_data.bin", {}), ("cli", "rec_Raw_0.bin", {"max_file_bytes": 3000}),
                           ("packets", "rec.dca", {"packet_bytes": 728}), ("pcap", "rec.pcap", {"packet_bytes": 1456}),
-                          ("pcap", "rec.pcapng", {"packet_bytes": 1000, "container": "pcapng"})):
+                          ("pcap", "rec.pcapng", {"packet_bytes": 1000, "container": "pcapng"}),
+                          ("compressed", "rec.fmcwz", {})):
         d = folder / f"base_{fmt}_{len(out)}"
         d.mkdir()
         write_capture(d / name, frames, LAY, format=fmt, **kw)
