@@ -23,7 +23,7 @@ def test_capture_record_is_added_under_capture():
     assert parents.index(("capture",)) > 0 and all(p in ((), ("capture",)) for p in parents)
     leaves = [path for path, _ in iter_commands(build_parser())]
     assert [p for p in leaves if p[0] == "capture"] == [("capture", "info"), ("capture", "export"),
-                                                        ("capture", "record")]
+                                                        ("capture", "compress"), ("capture", "record")]
 
 
 def test_no_command_module_is_loaded_by_importlib_strings():
