@@ -4,7 +4,7 @@ Usage::
 
     fmcw live --model MODEL.pt [--source sim|emulated-board|emulated-dca1000|board|dca1000]
               [--replay PATH [--replay-r2 PATH] [--speed X] [--loop]]
-              [--host 127.0.0.1] [--port 8765] [--no-web] [--duration-s S] [--record DIR]
+              [--host 127.0.0.1] [--port 8765] [--no-web] [--duration-s S] [--record DIR] [--rerun TARGET]
               [--backend auto|eager|torchscript|int8|lowrank|onnx] [--backend-from BENCH.json]
               [--json]
 
@@ -61,6 +61,8 @@ def register(sub) -> None:
     p.add_argument("--no-web", action="store_true", help="do not serve the page")
     p.add_argument("--duration-s", type=float, default=None, help="stop by itself after this long")
     p.add_argument("--record", default=None, metavar="DIR", help="record inputs, skeletons and metrics into DIR")
+    p.add_argument("--rerun", default=None, metavar="TARGET",
+                   help="also stream to Rerun (extra rerun): a .rrd file, 'spawn' (a viewer), or a viewer's URL")
     p.add_argument("--backend", default="auto", choices=("auto", "eager", "torchscript", "int8", "lowrank", "onnx"),
                    help="inference backend (auto: the fastest within --tolerance-cm of fp32, checked at start; "
                         "a temporal model runs its rolling window with eager or int8)")
@@ -184,6 +186,25 @@ def format_metrics(m: dict) -> str:
     return "\n".join(lines)
 
 
+class _Sinks:
+    """Several recorders (``--record`` and ``--rerun``) where the session takes one."""
+
+    def __init__(self, sinks):
+        self.sinks = list(sinks)
+
+    def frame(self, fr) -> None:
+        for s in self.sinks:
+            s.frame(fr)
+
+    def skeleton(self, sk) -> None:
+        for s in self.sinks:
+            s.skeleton(sk)
+
+    def close(self, metrics=None) -> None:
+        for s in self.sinks:
+            s.close(metrics)
+
+
 def _handler(args) -> int:
     from fmcw.errors import FmcwError, ParameterError
     from fmcw.pointcloud import DEFAULT_POWER_FIELD
@@ -209,6 +230,13 @@ def _handler(args) -> int:
     log(f"backend: {name}")
     source = make_source(args)
     recorder = Recorder(args.record, source) if args.record else None
+    if args.rerun:
+        from fmcw.export.rrd import RerunSink
+
+        sinks = [recorder] if recorder is not None else []
+        sinks.append(RerunSink(args.rerun, mountings=getattr(source, "mountings", None),
+                               world=bool(getattr(source, "world", False))))
+        recorder = _Sinks(sinks) if len(sinks) > 1 else sinks[0]
     server = None
     counter = [0]
     power_field = args.power_field or (model.info.get("provenance") or {}).get("power_field") or DEFAULT_POWER_FIELD

@@ -17,6 +17,7 @@ Entities (timeline ``time``, the frames' times; Rerun's viewer opens the file):
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ import numpy as np
 from ..errors import FmcwError, ParameterError
 from .inputs import RadarInput, SkeletonInput
 
-__all__ = ["write_rerun", "velocity_colors"]
+__all__ = ["write_rerun", "velocity_colors", "RerunSink"]
 
 
 def _need_rerun():
@@ -107,3 +108,127 @@ def write_rerun(items, out, *, start_ns=0, velocity_scale_mps=2.0, application_i
         rec.flush()
         rec.disconnect()
     return {"entities": counts}
+
+
+class RerunSink:
+    """Streams a live run to Rerun next to the web page (``fmcw live --rerun TARGET``).
+
+    Items are logged by the sink's own thread, so the live path never waits
+    for Rerun (a full queue drops items, counted in :attr:`dropped`). The
+    interface of :class:`live.record.Recorder`: :meth:`frame` with each
+    incoming frame (``radar``, ``timestamp_s``, ``cloud`` or raw ``adc``),
+    :meth:`skeleton` with each output (``timestamp_s``, ``joints_m``,
+    ``r1``/``r2`` point rows in world axes), :meth:`close`. The entities are
+    those of :func:`write_rerun`: clouds of point sources coloured by velocity
+    (under their radar's mounting, or in world axes when the source gives
+    them so), and skeletons as joints and bone strips; for raw sources the
+    points the model saw (``r1``, ``r2``, world axes) are logged with the
+    skeleton, one colour per radar.
+
+    Parameters
+    ----------
+    target : str
+        A ``.rrd`` file to write, ``"spawn"`` (start a viewer), or a gRPC URL
+        of a running viewer (``rerun+http://127.0.0.1:9876/proxy``).
+    mountings : dict, optional
+        ``{radar: Mounting}`` of the source.
+    world : bool
+        The source's clouds are in world axes already.
+    start_ns : int
+        Time of ``timestamp_s = 0``.
+    """
+
+    def __init__(self, target, *, mountings=None, world=False, start_ns=0, velocity_scale_mps=2.0, queue_items=256):
+        _need_rerun()
+        import rerun as rr
+
+        self._rr = rr
+        self.target = str(target)
+        self.world = bool(world)
+        self.start_ns = int(start_ns)
+        self.scale = float(velocity_scale_mps)
+        self.rec = rr.RecordingStream("fmcw-live", recording_id=f"fmcw-live-{os.getpid()}")
+        if self.target == "spawn":
+            self.rec.spawn()
+        elif "://" in self.target:
+            self.rec.connect_grpc(self.target)
+        else:
+            if Path(self.target).is_dir():
+                raise ParameterError(f"--rerun {self.target}: is a folder; give a .rrd file, spawn, or a viewer URL")
+            self.rec.save(self.target)
+        self._closed = False
+        self.dropped = 0
+        import queue
+
+        self._queue = queue.Queue(maxsize=int(queue_items))
+        self._thread = threading.Thread(target=self._drain, name="rerun-sink", daemon=True)
+        self._thread.start()
+        for name, m in sorted((mountings or {}).items()):
+            if m is not None and not self.world:
+                self.rec.log(f"world/{name}", rr.Transform3D(translation=np.asarray(m.position_m, np.float32),
+                                                             mat3x3=np.asarray(m.rotation, np.float32)), static=True)
+
+    def _at(self, t_s):
+        self.rec.set_time("time", timestamp=np.datetime64(int(self.start_ns + round(float(t_s) * 1e9)), "ns"))
+
+    def _put(self, item) -> None:
+        """Hand an item to the logging thread; never waits (a full queue drops it and counts it)."""
+        import queue
+
+        if self._closed:
+            return
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            kind, value = item
+            (self._log_frame if kind == "frame" else self._log_skeleton)(value)
+
+    def frame(self, fr) -> None:
+        """Called from the source's thread: the cloud is logged by the sink's own thread."""
+        if getattr(fr, "cloud", None) is not None:
+            self._put(("frame", (fr.radar, float(fr.timestamp_s), fr.cloud)))
+
+    def skeleton(self, sk) -> None:
+        """Called from the pose thread: logged by the sink's own thread."""
+        self._put(("skeleton", {k: sk.get(k) for k in ("timestamp_s", "joints_m", "r1", "r2")}))
+
+    def _log_frame(self, item) -> None:
+        radar, t_s, cloud = item
+        p = cloud.points
+        self._at(t_s)
+        path = f"world/{radar}_points" if self.world else f"world/{radar}/points"
+        self.rec.log(path, self._rr.Points3D(np.stack([p["x_m"], p["y_m"], p["z_m"]], axis=1),
+                                             colors=velocity_colors(p["velocity_mps"], self.scale), radii=0.03))
+
+    def _log_skeleton(self, sk) -> None:
+        from ..skeleton import BONES
+
+        rr = self._rr
+        joints = np.asarray(sk["joints_m"], np.float32)
+        self._at(sk["timestamp_s"])
+        self.rec.log("world/skeleton/joints", rr.Points3D(joints, radii=0.04, colors=(60, 200, 60)))
+        self.rec.log("world/skeleton/bones", rr.LineStrips3D([joints[[a, b]] for a, b in BONES],
+                                                             colors=(230, 230, 230)))
+        for key, color in (("r1", (255, 160, 40)), ("r2", (40, 160, 255))):
+            pts = sk.get(key)
+            if pts is not None and not self.world:  # raw sources: the points the model saw, world axes
+                self.rec.log(f"world/model_input/{key}", rr.Points3D(np.asarray(pts)[:, :3], radii=0.02,
+                                                                       colors=color))
+
+    def close(self, metrics=None) -> None:
+        """Log what is queued, then close the recording."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(None)
+        self._thread.join()
+        self.rec.flush()
+        self.rec.disconnect()
+
