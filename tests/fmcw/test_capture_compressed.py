@@ -319,3 +319,28 @@ def test_compressing_writer_takes_packets_in_any_order(tmp_path):
     assert s.read(0, s.end).tobytes() == want.tobytes()
     assert w.dropped_bytes == late.size and w.sha256 == hashlib.sha256(want.tobytes()).hexdigest()
     s.close()
+
+
+def test_split_cli_capture_round_trips_as_one_stream(tmp_path, small_cfg):
+    cfg_path, cfg = small_cfg
+    frames = _frames(cfg, 5)
+    files = write_capture(tmp_path / "rec_Raw_0.bin", frames, cfg, format="cli", max_file_bytes=30000)
+    assert len(files) > 2
+    out = tmp_path / "rec.fmcwz"
+    assert main(["capture", "compress", str(files[1]), "--cfg", str(cfg_path), "-o", str(out), "--quiet"]) == 0
+    side = json.loads(out.with_name(out.name + ".json").read_text())
+    assert side["compressed"]["original"]["files"] == [f.name for f in files]
+    back = tmp_path / "back.bin"
+    assert main(["capture", "compress", str(out), "--decompress", "-o", str(back), "--quiet"]) == 0
+    assert back.read_bytes() == b"".join(f.read_bytes() for f in files)
+    with open_capture(out, cfg) as cap:
+        assert np.array_equal(cap[0:5], frames)
+
+
+def test_archive_compress_on_dask_equals_serial(sim_and_compressed, tmp_path):
+    pytest.importorskip("distributed", reason="the archive extra (dask.distributed) is not installed")
+    sim, serial = sim_and_compressed
+    out = tmp_path / "dask"
+    assert main(["archive", "compress", str(sim), "-o", str(out), "--workers", "1", "--quiet"]) == 0
+    for r in ("R-1", "R-2"):
+        assert (out / r / "adc_data.bin").read_bytes() == (serial / r / "adc_data.bin").read_bytes()
