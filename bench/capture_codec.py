@@ -11,7 +11,9 @@ over every frame of the raw and of the compressed capture. Encoding and
 decoding run on one thread and are timed by that thread's CPU clock, so their
 rates are per core and hold on a busy machine; ``process`` reads
 the compressed capture as every reader does, the next block decoded ahead on
-a second thread, and is given in wall time and in CPU time (both threads).
+a second thread, and is given in wall time, in CPU time (both threads) and
+in the processing thread's CPU time (what the chain's thread spends when a
+second core takes the decoding).
 Times are the best of ``--repeats`` + 2.
 """
 
@@ -87,7 +89,8 @@ def _one_codec(cap, raw: bytes, predict: str, level: int, repeats: int) -> dict:
 
 
 def _process_per_frame_ms(path, repeats) -> tuple:
-    """(wall ms, CPU ms of the whole process, read-ahead thread included) per frame of the chain over ``path``."""
+    """(wall ms, CPU ms of the whole process (read-ahead thread included), CPU ms of the processing thread)
+    per frame of the chain over ``path``."""
     from fmcw.capture import open_capture_with_profile
     from fmcw.chain import Chain
 
@@ -96,17 +99,18 @@ def _process_per_frame_ms(path, repeats) -> tuple:
         chain = Chain(prof.config)
         n = cap.n_complete_frames
         chain(cap[0])  # warm-up (kernels compiled, buffers made)
-        cpu = []
+        cpu, own = [], []
 
         def walk():
             chain.reset()
-            c0 = time.process_time()
+            c0, t0 = time.process_time(), time.thread_time()
             for k in range(n):
                 chain(cap[k], frame=k)
             cpu.append(time.process_time() - c0)
+            own.append(time.thread_time() - t0)
 
         wall = _best(walk, repeats)
-        return wall / n * 1e3, min(cpu) / n * 1e3
+        return wall / n * 1e3, min(cpu) / n * 1e3, min(own) / n * 1e3
 
 
 def _simulated(tmp: Path, frames: int) -> Path:
@@ -148,12 +152,15 @@ def run_codec(args) -> dict:
                                   for name, predict, level in CANDIDATES}}
             out = tmp / (f.name + ".fmcwz")
             compress_capture(f, out)
-            (raw_ms, raw_cpu), (comp_ms, comp_cpu) = (_process_per_frame_ms(f, repeats),
-                                                      _process_per_frame_ms(out, repeats))
+            (raw_ms, raw_cpu, raw_own), (comp_ms, comp_cpu, comp_own) = (_process_per_frame_ms(f, repeats),
+                                                                         _process_per_frame_ms(out, repeats))
             row["process_ms_per_frame"] = {"raw": round(raw_ms, 3), "compressed": round(comp_ms, 3),
                                            "ratio": round(comp_ms / raw_ms, 4), "raw_cpu": round(raw_cpu, 3),
                                            "compressed_cpu": round(comp_cpu, 3),
-                                           "cpu_ratio": round(comp_cpu / raw_cpu, 4)}
+                                           "cpu_ratio": round(comp_cpu / raw_cpu, 4),
+                                           "raw_thread_cpu": round(raw_own, 3),
+                                           "compressed_thread_cpu": round(comp_own, 3),
+                                           "thread_cpu_ratio": round(comp_own / raw_own, 4)}
             results.append(row)
     return {"mode": "codec", "targets": {"ratio": 1.8, "decode_mb_per_s": 1000.0, "process_ratio": 1.10},
             "captures": results}
@@ -170,6 +177,8 @@ def format_codec(result: dict) -> str:
         p = r["process_ms_per_frame"]
         lines.append(f"  process: {p['raw']:.3f} ms/frame raw, {p['compressed']:.3f} ms/frame compressed "
                      f"({(p['ratio'] - 1) * 100:+.1f} %); CPU {p['raw_cpu']:.3f} vs {p['compressed_cpu']:.3f} "
-                     f"ms/frame ({(p['cpu_ratio'] - 1) * 100:+.1f} %)")
+                     f"ms/frame ({(p['cpu_ratio'] - 1) * 100:+.1f} %); processing thread's CPU "
+                     f"{p['raw_thread_cpu']:.3f} vs {p['compressed_thread_cpu']:.3f} ms/frame "
+                     f"({(p['thread_cpu_ratio'] - 1) * 100:+.1f} %)")
     lines.append("targets: ratio >= 1.8, decode >= 1000 MB/s per core, process within +10 %")
     return "\n".join(lines)
