@@ -441,6 +441,10 @@ class CompressedStream:
             h = self._header_at(off, size)
             if h is None:
                 nxt = self._resync(off + 1, size)
+                # a block number the skipped bytes cannot hold (each block takes a header) is not believed
+                while nxt is not None and not expect <= self._header_at(nxt, size)[0] <= \
+                        expect + max(1, (nxt - off) // _BLOCK_BYTES):
+                    nxt = self._resync(nxt + 1, size)
                 if nxt is None:
                     if size - off >= _BLOCK_BYTES:
                         self._note_lost(expect, None, f"unreadable from file byte {off} to the end")
@@ -457,12 +461,8 @@ class CompressedStream:
                 continue
             k, raw, payload, period, lag, flags, tail, crc = h
             if k != expect:
-                if k < expect:
-                    raise CaptureError(f"{self.path}: block {k} at file byte {off} comes after block {expect - 1}: "
-                                       "blocks out of order (not a capture this toolkit wrote)")
-                self._note_lost(expect, k - 1, f"missing (file byte {off} holds block {k})")
-                for j in range(expect, k):
-                    rows.append((j, -1, self.block_bytes, 0, 0, 0, 0, 0, 0))
+                raise CaptureError(f"{self.path}: block {k} at file byte {off} follows block {expect - 1}: "
+                                   "blocks out of order (not a capture this toolkit wrote)")
             if rows and rows[-1][2] != self.block_bytes and rows[-1][1] >= 0:
                 raise CaptureError(f"{self.path}: block {rows[-1][0]} holds {rows[-1][2]} bytes, not "
                                    f"{self.block_bytes}, yet is not the last")

@@ -344,3 +344,23 @@ def test_archive_compress_on_dask_equals_serial(sim_and_compressed, tmp_path):
     assert main(["archive", "compress", str(sim), "-o", str(out), "--workers", "1", "--quiet"]) == 0
     for r in ("R-1", "R-2"):
         assert (out / r / "adc_data.bin").read_bytes() == (serial / r / "adc_data.bin").read_bytes()
+
+
+def test_a_forged_block_number_is_not_believed(tmp_path, small_cfg):
+    """A damaged header followed by a valid-looking header numbered 2**31: no 2**31 blocks are assumed."""
+    _, cfg = small_cfg
+    path = tmp_path / "c.fmcwz"
+    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
+        for f in _frames(cfg, 3):
+            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    data = bytearray(path.read_bytes())
+    offs = _block_offsets(path)
+    head = bytearray(data[offs[2]:offs[2] + 36])
+    head[4:8] = struct.pack("<I", 1 << 31)
+    data[offs[2]:offs[2] + 40] = bytes(head) + struct.pack("<I", __import__("zlib").crc32(bytes(head)))
+    data[offs[1] + 1] ^= 0xFF  # block 1's header damaged: the reader resyncs and finds the forged number
+    path.write_bytes(bytes(data))
+    s = CompressedStream(path)
+    assert s.n_blocks <= 3
+    assert s.read(0, cfg.frame_bytes).size == cfg.frame_bytes
+    s.close()
