@@ -54,8 +54,6 @@ def _zstd_alone(raw: bytes, block: int) -> int:
 def _one_codec(cap, raw: bytes, predict: str, level: int, repeats: int) -> dict:
     import io
 
-    import numpy as np
-
     from fmcw.capture.compressed import CompressedStream, CompressedWriter
     from fmcw.capture.compression import prediction_words
 
