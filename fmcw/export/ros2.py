@@ -37,6 +37,8 @@ __all__ = ["POINTCLOUD_TOPIC", "POINT_FIELDS", "write_ros2", "default_prefixes",
 POINTCLOUD_TOPIC = "/ti_mmwave/radar_scan_pcl"
 #: (name, byte offset) of the float32 fields of a point, as TI's driver writes them.
 POINT_FIELDS = (("x", 0), ("y", 4), ("z", 8), ("intensity", 12), ("velocity", 16))
+#: rosbag2 metadata version: 8, the older of the two rosbags writes (ROS 2 Iron; Jazzy reads 8 and 9).
+ROSBAG2_VERSION = 8
 _POINT_STEP = 20
 _FLOAT32 = 7  # sensor_msgs/msg/PointField.FLOAT32
 WORLD_FRAME = "world"
@@ -203,7 +205,7 @@ def write_ros2(items, out, *, prefixes=None, start_ns=0, skeleton_frame=WORLD_FR
     counts = {}
     t0_ns = min(stamp_ns(float(i.times_s.min()), start_ns) for i in items)
     try:
-        with Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        with Writer(tmp, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP) as w:
             if radars:
                 conn = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=m.store,
                                         offered_qos_profiles=[latched])
