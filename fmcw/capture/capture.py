@@ -704,6 +704,15 @@ class Capture:
             out["compressed"] = self.info["compressed"]
         return out
 
+    def verify(self) -> list:
+        """A compressed capture: check every block's CRC-32 (no decoding) and list the damaged blocks
+        (``{"block", "frames", "why"}``), which :meth:`summary` then reports. Other formats: ``[]``."""
+        if self.format != "compressed":
+            return []
+        damaged = self._stream.verify()
+        self.info["compressed"] = self._stream.summary()
+        return damaged
+
     def close(self) -> None:
         self._stream.close()
 

@@ -581,6 +581,35 @@ class CompressedStream:
             k += 1
         return out
 
+    def verify(self) -> list:
+        """Check every block's payload CRC-32 (reads the file once, decodes nothing).
+
+        Blocks that fail join :attr:`damaged` (and are refused when read).
+
+        Returns
+        -------
+        list of dict
+            All damaged blocks, as :attr:`damaged`.
+        """
+        for k in range(self.n_blocks):
+            if k in self._damage or self._off[k] < 0:
+                continue
+            payload = bytearray(int(self._payload[k]))
+            with self._lock:
+                self._file.seek(int(self._off[k]) + _BLOCK_BYTES)
+                got = self._file.readinto(payload)
+            why = None
+            if got != len(payload):
+                why = "truncated (the file shrank while being read)"
+            elif zlib.crc32(payload) != int(self._crc[k]):
+                why = "corrupt (its CRC-32 differs from the one written)"
+            if why is not None:
+                f0, f1 = self.block_frame_range(k)
+                self.damaged.append({"block": k, "frames": [f0, f1], "why": why})
+                self._damage[k] = why
+        self.damaged.sort(key=lambda d: d["block"])
+        return [dict(d) for d in self.damaged]
+
     def summary(self) -> dict:
         """What ``fmcw capture info`` adds for a compressed capture."""
         return {"codec": CODEC_NAME, "zstd_level": int(self.level), "blocks": int(self.n_blocks),

@@ -206,6 +206,7 @@ def _info(args) -> int:
         return 0
     cap, prof = _open(args)
     with cap:
+        cap.verify()  # a compressed capture: every block's CRC-32, so corrupt blocks are named with their frames
         s = cap.summary()
     _warn_notes(prof)
     s["cfg"] = prof.source if prof is not None else "none (--flat: the sample stream only)"

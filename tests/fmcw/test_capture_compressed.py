@@ -145,6 +145,11 @@ def test_corrupt_payload_is_reported_with_its_frames_and_others_read(compressed6
     assert main(["process", str(out), "-o", str(out.with_suffix(".npz")), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"block {k}" in err[0] and "other frames are readable" in err[0]
+    assert main(["capture", "info", str(out), "--json"]) == 2  # info checks every block's CRC-32
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["compressed"]["damaged_blocks"][0]["frames"] == [4, 4]
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and "block 4 (frames 4-4) corrupt" in err[0]
 
 
 def test_truncated_file_reports_the_last_block(tmp_path, small_cfg, capsys):
