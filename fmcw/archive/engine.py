@@ -180,7 +180,8 @@ def _digest(*texts) -> str:
 
 
 # ---------------------------------------------------------------- planning
-def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task=None, warn=None):
+def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task=None, warn=None,
+                 cfg_overrides_sidecar=False):
     """Tasks for ``captures``, leaving out partitions already in ``out_dir``.
 
     Parameters
@@ -193,6 +194,8 @@ def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task
         :func:`fmcw.archive.chain_settings`.
     cfg : path-like or RadarConfig, optional
         The profile for every capture (``--cfg``); default each one's own.
+        A capture whose own profile contradicts it is skipped (in ``failed``)
+        unless ``cfg_overrides_sidecar``.
     frames_per_task : int, optional
         Default about one second of frames.
     warn : callable, optional
@@ -234,7 +237,8 @@ def plan_archive(captures, out_dir, settings: dict, *, cfg=None, frames_per_task
         path = Path(path)
         try:
             cap, prof = open_capture_with_profile(path, cfg, format=reader.get("format"),
-                                                  iq_order=reader.get("iq_order"), device=reader.get("device"))
+                                                  iq_order=reader.get("iq_order"), device=reader.get("device"),
+                                                  overrides_sidecar=cfg_overrides_sidecar)
             with cap:
                 n = int(cap.n_complete_frames)
                 first = Path(cap.paths[0]) if cap.paths else path

@@ -445,7 +445,23 @@ def _missing_profile(first: Path, path: Path) -> CaptureError:
         f"give the profile it was recorded with: --cfg PROFILE.cfg")
 
 
-def find_capture_profile(capture_path, cfg=None, *, format=None) -> CaptureProfile:
+def _profile_words(cfg) -> str:
+    """A profile in a few words, enough to tell two apart: frame shape and chirp."""
+    return (f"{_frame_words(cfg)}, {cfg.bandwidth_hz / 1e9:.3g} GHz at {cfg.start_frequency_hz / 1e9:.4g} GHz, "
+            f"{cfg.frame_period_s * 1e3:.4g} ms frames")
+
+
+def _contradicting_profile(path: Path, what: str, given, found: CaptureProfile) -> CaptureError:
+    mine, theirs = _profile_words(given), _profile_words(found.config)
+    if mine == theirs:
+        mine, theirs = mine + ", and other settings", theirs
+    return CaptureError(
+        f"{path}: the profile given, {what} ({mine}), contradicts the capture's own, {found.source} ({theirs}); "
+        f"decoding it with another profile gives wrong numbers. Leave out --cfg to use its own, or add "
+        f"--cfg-overrides-sidecar to use the one given on purpose")
+
+
+def find_capture_profile(capture_path, cfg=None, *, format=None, overrides_sidecar=False) -> CaptureProfile:
     """The profile to decode a capture with, and where it came from.
 
     Parameters
@@ -453,17 +469,23 @@ def find_capture_profile(capture_path, cfg=None, *, format=None) -> CaptureProfi
     capture_path : path-like
         Any file of the capture (for split captures any part).
     cfg : path-like or RadarConfig, optional
-        The profile given by the user: it wins; a sidecar that disagrees is
-        reported in :attr:`CaptureProfile.notes`.
+        The profile given by the user. When the capture's own (its sidecar,
+        ``record.json`` or ``scene.json``) is another profile, it is refused,
+        unless ``overrides_sidecar``.
     format : str, optional
         Capture format (default: detected).
+    overrides_sidecar : bool
+        Use ``cfg`` even where the capture's own profile differs (the
+        commands' ``--cfg-overrides-sidecar``); the difference is reported
+        in :attr:`CaptureProfile.notes`.
 
     Raises
     ------
     CaptureError
         No profile given or found (the message names the sidecar that would
         hold it and ``--cfg``), a sidecar that names a missing or changed
-        profile, or a sidecar of another capture.
+        profile, a sidecar of another capture, or a ``cfg`` that contradicts
+        the capture's own profile (naming both).
     ConfigError
         A profile that does not parse.
     """
@@ -477,6 +499,7 @@ def find_capture_profile(capture_path, cfg=None, *, format=None) -> CaptureProfi
     finders = (_from_sidecar, _from_record_json, _from_scene_json)
     if given is not None:
         notes = []
+        what = f"--cfg {cfg}" if not isinstance(cfg, RadarConfig) else f"given ({given.source})"
         for find in finders:
             try:
                 found = find(first)
@@ -484,9 +507,11 @@ def find_capture_profile(capture_path, cfg=None, *, format=None) -> CaptureProfi
                 found = None
             if found is not None:
                 if found.config != given:
-                    notes.append(f"the profile given differs from the capture's own ({found.source})")
+                    if not overrides_sidecar:
+                        raise _contradicting_profile(path, what, given, found)
+                    notes.append(f"the profile given ({what}) differs from the capture's own ({found.source}); "
+                                 "used as asked (--cfg-overrides-sidecar)")
                 break
-        what = f"--cfg {cfg}" if not isinstance(cfg, RadarConfig) else f"given ({given.source})"
         return CaptureProfile(given, what, "given", notes=tuple(notes))
     for find in finders + (_from_registry,):
         found = find(first)
@@ -590,13 +615,15 @@ def check_capture_size(cap, profile: CaptureProfile) -> None:
             f"{fb - got} bytes short of one frame; check that the profile is the one the capture was made with")
 
 
-def open_capture_with_profile(path, cfg=None, *, format=None, iq_order=None, device=None, port=None, check=True):
+def open_capture_with_profile(path, cfg=None, *, format=None, iq_order=None, device=None, port=None, check=True,
+                              overrides_sidecar=False):
     """Open a capture with its own profile, refusing what cannot be decoded right.
 
     :func:`check_capture_input`, :func:`find_capture_profile`,
     :func:`fmcw.capture.open_capture` with the profile's lane layout (unless
     ``iq_order``/``device`` override it), then :func:`check_capture_size`
-    (``check=False`` skips it).
+    (``check=False`` skips it). ``overrides_sidecar``: see
+    :func:`find_capture_profile`.
 
     Returns
     -------
@@ -607,7 +634,7 @@ def open_capture_with_profile(path, cfg=None, *, format=None, iq_order=None, dev
     from .packets import DATA_PORT
 
     check_capture_input(path)
-    prof = find_capture_profile(path, cfg, format=format)
+    prof = find_capture_profile(path, cfg, format=format, overrides_sidecar=overrides_sidecar)
     try:
         cap = open_capture(path, prof.config, format=format, iq_order=iq_order or prof.iq_order,
                            device=device or prof.device, port=DATA_PORT if port is None else port)

@@ -67,6 +67,7 @@ def _process(args) -> int:
                               device=args.device, iq_order=args.iq_order, **chain_options(args))
     captures = find_captures(args.sources)
     tasks, existing, failed = plan_archive(captures, args.output, settings, cfg=args.cfg,
+                                           cfg_overrides_sidecar=args.cfg_overrides_sidecar,
                                            frames_per_task=args.frames_per_task,
                                            warn=lambda m: print(f"fmcw: warning: {m}", file=sys.stderr))
     _refuse_if_none_usable(captures, failed)

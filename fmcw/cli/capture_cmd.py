@@ -27,7 +27,7 @@ import json
 import sys
 
 from ..errors import FmcwError, ParameterError
-from .options import CAPTURE_LIMITS, add_limit_options, progress_bar
+from .options import CAPTURE_LIMITS, add_cfg_override_option, add_limit_options, progress_bar
 
 __all__ = ["register", "parse_frames"]
 
@@ -39,6 +39,7 @@ _CFG_HELP = ("chirp profile (default: the capture's own, from its sidecar FILE.j
 def _common(p, cfg_help):
     p.add_argument("file", metavar="FILE", help="capture file (any part of a split capture)")
     p.add_argument("--cfg", help=cfg_help)
+    add_cfg_override_option(p)
     p.add_argument("--format", choices=_FORMATS, help="capture format (default: detected from the file)")
     p.add_argument("--device", help="chip family for the lane layout: xwr16xx (default), xwr18xx, xwr68xx, "
                                     "xwr64xx (2-lane) or xwr14xx, xwr12xx (4-lane)")
@@ -111,7 +112,7 @@ def _open(args):
         return open_capture(args.file, None, format=args.format, iq_order=args.iq_order, device=args.device,
                             port=args.port), None
     return open_capture_with_profile(args.file, args.cfg, format=args.format, iq_order=args.iq_order,
-                                     device=args.device, port=args.port)
+                                     device=args.device, port=args.port, overrides_sidecar=args.cfg_overrides_sidecar)
 
 
 def _warn_notes(prof) -> None:
@@ -140,7 +141,7 @@ def _npy_summary(args) -> dict:
 
     if args.flat:
         raise ParameterError(f"--flat: {args.file} is an exported array, not a capture stream")
-    prof = find_capture_profile(args.file, args.cfg, format="studio")
+    prof = find_capture_profile(args.file, args.cfg, format="studio", overrides_sidecar=args.cfg_overrides_sidecar)
     cfg = prof.config
     try:
         with open(args.file, "rb") as f:

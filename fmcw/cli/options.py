@@ -13,7 +13,7 @@ import sys
 
 from ..limits import DEFAULT_LIMITS, MIB, Limits
 
-__all__ = ["add_limit_options", "limits_from_args", "progress_bar", "LIMIT_OPTION_NAMES", "PROFILE_LIMITS",
+__all__ = ["add_limit_options", "add_cfg_override_option", "add_overwrite_option", "refuse_overwrite", "limits_from_args", "progress_bar", "LIMIT_OPTION_NAMES", "PROFILE_LIMITS",
            "CAPTURE_LIMITS"]
 
 #: Limits field -> (option, dest, scale from the option's unit to the field's, help).
@@ -54,6 +54,13 @@ def limits_from_args(args) -> Limits:
         if value is not None:
             changes[name] = int(value * scale)
     return DEFAULT_LIMITS.replace(**changes)
+
+
+def add_cfg_override_option(parser):
+    """``--cfg-overrides-sidecar``: decode a capture with a ``--cfg`` that its own profile contradicts."""
+    parser.add_argument("--cfg-overrides-sidecar", action="store_true",
+                        help="use --cfg even where the capture's sidecar names another profile (without it the "
+                             "command refuses: decoding with another profile gives wrong numbers)")
 
 
 def progress_bar(total, unit, quiet):

@@ -30,7 +30,7 @@ import sys
 
 from ..errors import ParameterError
 from ..plotting import CAPTURE_KINDS, KINDS
-from .options import CAPTURE_LIMITS, add_limit_options, progress_bar
+from .options import CAPTURE_LIMITS, add_cfg_override_option, add_limit_options, progress_bar
 
 __all__ = ["register", "add_chain_options", "chain_options", "mounting_from_args"]
 
@@ -49,6 +49,7 @@ def add_chain_options(p):
     add_limit_options(p, CAPTURE_LIMITS)
     p.add_argument("--cfg", help="chirp profile (default: the capture's own, from its sidecar CAPTURE.json or "
                                  "the dataset registry; without one the command refuses)")
+    add_cfg_override_option(p)
     p.add_argument("--format", choices=_FORMATS, help="capture format (default: detected from the file)")
     p.add_argument("--device", help="chip family for the lane layout (default xwr16xx)")
     p.add_argument("--iq-order", choices=("i-first", "q-first"), help="recorded I/Q order (default: the profile's)")
@@ -105,7 +106,7 @@ def _setup(args):
     from ..chain import Chain
 
     cap, prof = open_capture_with_profile(args.capture, args.cfg, format=args.format, iq_order=args.iq_order,
-                                          device=args.device)
+                                          device=args.device, overrides_sidecar=args.cfg_overrides_sidecar)
     for note in prof.notes:
         print(f"fmcw: warning: {note}", file=sys.stderr)
     cfg = prof.config

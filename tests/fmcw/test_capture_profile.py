@@ -91,10 +91,14 @@ def test_export_then_info_without_cfg(sim_dir, odd_cfg, tmp_path, capsys):
     assert info["format"] == "npy" and info["n_frames"] == 2
     assert info["frame_shape"] == [cfg.n_loops, cfg.n_tx, cfg.n_rx, cfg.n_samples]
     assert info["profile"]["kind"] == "sidecar"
-    # the array against another profile: refused, with both shapes
+    # the array against another profile: refused as a contradiction of its sidecar, and, when that is
+    # overridden on purpose, because its shape does not fit (both shapes named)
     other = tmp_path / "other.cfg"
     RadarConfig.default().write(other)
-    _refused(capsys, ["capture", "info", out, "--cfg", other], out, "(2, 16, 2, 4, 64)", "128, 2, 4, 128")
+    _refused(capsys, ["capture", "info", out, "--cfg", other], out, f"--cfg {other}", "frames.npy.json",
+             "--cfg-overrides-sidecar")
+    _refused(capsys, ["capture", "info", out, "--cfg", other, "--cfg-overrides-sidecar"], out,
+             "(2, 16, 2, 4, 64)", "128, 2, 4, 128")
 
 
 def test_info_and_plot_use_the_sidecar(sim_dir, odd_cfg, tmp_path, capsys):
@@ -109,13 +113,39 @@ def test_info_and_plot_use_the_sidecar(sim_dir, odd_cfg, tmp_path, capsys):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
-def test_given_cfg_wins_but_a_different_sidecar_is_reported(sim_dir, tmp_path, capsys):
+@pytest.mark.parametrize("command", [["process", "{cap}", "-o", "{tmp}/p.npz", "--quiet"],
+                                     ["plot", "{cap}", "--kind", "range", "-o", "{tmp}/r.png"],
+                                     ["capture", "info", "{cap}", "--json"],
+                                     ["capture", "export", "{cap}", "-o", "{tmp}/f.npy", "--quiet"],
+                                     ["archive", "process", "{cap}", "-o", "{tmp}/a.parquet", "--engine",
+                                      "serial", "--quiet"]])
+def test_a_cfg_that_contradicts_the_sidecar_is_refused_naming_both(command, sim_dir, odd_cfg, tmp_path, capsys):
+    """A --cfg unlike the capture's own profile would decode garbage: exit 2, naming both profiles, nothing
+    written; --cfg-overrides-sidecar accepts it on purpose and says so."""
+    if command[0] == "archive":
+        pytest.importorskip("pyarrow")
+    _, cfg = odd_cfg
+    cap = sim_dir / "R-1" / "adc_data.bin"
     other = tmp_path / "other.cfg"
     RadarConfig.default().replace(n_loops=8, n_samples=64).write(other)
-    assert main(["capture", "info", str(sim_dir / "R-1" / "adc_data.bin"), "--cfg", str(other), "--json"]) == 0
+    argv = [a.format(cap=cap, tmp=tmp_path) for a in command] + ["--cfg", str(other)]
+    err = _refused(capsys, argv, cap, f"--cfg {other}", "R-1/adc_data.bin.json",
+                   "8 loops x 2 TX x 4 RX x 64", f"{cfg.n_loops} loops x 2 TX x 4 RX x {cfg.n_samples}",
+                   "--cfg-overrides-sidecar")
+    assert "contradicts" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other.cfg"]
+    assert main(argv + ["--cfg-overrides-sidecar"]) == 0
     captured = capsys.readouterr()
-    assert json.loads(captured.out)["profile"]["kind"] == "given"
-    assert "differs from the capture's own" in captured.err
+    assert "differs from the capture's own" in captured.err and "--cfg-overrides-sidecar" in captured.err
+    if command[:2] == ["capture", "info"]:
+        assert json.loads(captured.out)["profile"]["kind"] == "given"
+
+
+def test_a_cfg_equal_to_the_sidecar_is_accepted_silently(sim_dir, odd_cfg, capsys):
+    cfg_path, _ = odd_cfg
+    assert main(["capture", "info", str(sim_dir / "R-1" / "adc_data.bin"), "--cfg", str(cfg_path), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["profile"]["kind"] == "given" and "warning" not in captured.err
 
 
 def test_older_sidecars_stay_readable(sim_dir, odd_cfg, tmp_path):
