@@ -33,7 +33,7 @@ test: $(STAMP)
 demo: $(STAMP)
 	@mkdir -p $(DEMO)
 	$(FMCW) config show
-	$(FMCW) simulate --scene arms --frames 40 --seed 1 --scatterers 300 -o $(DEMO)/sim
+	$(FMCW) simulate --scene arms --frames 40 --seed 1 --scatterers 300 -o $(DEMO)/sim --overwrite
 	$(FMCW) capture info $(DEMO)/sim/R-1/adc_data.bin --json
 	$(FMCW) process $(DEMO)/sim/R-1/adc_data.bin --position-m 0,0,1 --no-peak-grouping -o $(DEMO)/r1_points.npz
 	$(FMCW) process $(DEMO)/sim/R-2/adc_data.bin --position-m 0,0,1 --roll-deg -90 --no-peak-grouping -o $(DEMO)/r2_points.npz
@@ -47,7 +47,7 @@ demo: $(STAMP)
 	$(FMCW) pose train --data mars --parts validate --epochs 5 --seed 0 -o $(DEMO)/mmpose_mars.pt
 	$(FMCW) pose evaluate $(DEMO)/mmpose_mars.pt --data mars --parts test --figures $(DEMO)/figures --json
 	@echo "demo: 10 s live run (two emulated radars, the model trained above); open the address below to watch"
-	$(FMCW) live --model $(DEMO)/mmpose_sim.pt --source sim --duration-s 10 --port 8765 --record $(DEMO)/live
+	$(FMCW) live --model $(DEMO)/mmpose_sim.pt --source sim --duration-s 10 --port 8765 --record $(DEMO)/live --overwrite
 	@echo "demo: outputs in $(DEMO)/"
 
 bench: $(STAMP)

@@ -43,7 +43,7 @@ from pathlib import Path
 
 from .errors import FmcwError
 
-__all__ = ["OutputError", "check_output_path", "atomic_output", "atomic_path"]
+__all__ = ["OutputError", "check_output_path", "check_output_folder", "atomic_output", "atomic_path"]
 
 #: errno values that say the output, not the input, failed.
 _WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
@@ -282,3 +282,33 @@ def _remove(temp: Path) -> None:
         pass
     except OSError:  # pragma: no cover - e.g. the folder went away
         pass
+
+
+def check_output_folder(path, *, overwrite: bool = False, option: str = "-o") -> Path:
+    """Check that ``path`` can be an output folder without overwriting anything by accident.
+
+    A folder that does not exist, or an empty one, is fine. A folder that
+    holds files already (a capture folder of an earlier run, say) is refused
+    unless ``overwrite``: then files of the same names are replaced and the
+    others are left.
+
+    Raises
+    ------
+    OutputError
+        When ``path`` is a file, or a folder with files in it and not
+        ``overwrite`` (naming a few of them and the option that allows it).
+    """
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{option} {folder}: exists and is not a folder")
+    if overwrite or not folder.is_dir():
+        return folder
+    try:
+        names = sorted(entry.name for entry in os.scandir(folder))
+    except OSError as exc:
+        raise OutputError(f"{option} {folder}: cannot list the folder: {_why(exc)}") from None
+    if names:
+        shown = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+        raise OutputError(f"{option} {folder}: the folder holds files already ({shown}); refusing to overwrite "
+                          f"them: give a new folder, or add --overwrite to replace them")
+    return folder

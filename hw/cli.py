@@ -332,8 +332,11 @@ def _max_file_bytes(mib: float) -> int:
 def record_handler(args) -> int:
     """``fmcw capture record``: configure the DCA1000 (and the board), record, summarise."""
     from .board import Board
+    from fmcw.atomicio import check_output_folder
+
     from .dca1000 import DCA1000, DataReceiver, record
 
+    check_output_folder(args.output, overwrite=args.overwrite)
     cfg = _load_cfg(args.cfg)
     board = None
     if args.port:
@@ -364,7 +367,7 @@ def record_handler(args) -> int:
 
 def add_record_parser(capture_sub) -> None:
     """Add ``record`` to the ``fmcw capture`` subparsers (registered in :data:`fmcw.cli.commands.COMMANDS`)."""
-    from fmcw.cli.options import add_limit_options
+    from fmcw.cli.options import add_limit_options, add_overwrite_option
 
     from .dca1000 import CONFIG_PORT, DATA_PORT, DEFAULT_DCA_IP, DEFAULT_HOST_IP
 
@@ -374,7 +377,9 @@ def add_record_parser(capture_sub) -> None:
                                            "from the card's address and port; more lost data than --max-loss "
                                            "stops the recording (what was received is kept) with exit status 2.")
     p.add_argument("--cfg", help="chirp profile (default: the packaged mm-Pose profile)")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("-o", "--output", required=True, help="output folder (one that holds files already needs "
+                                                         "--overwrite)")
+    add_overwrite_option(p)
     p.add_argument("--frames", type=int, help="frames to record (default: the profile's frame count)")
     p.add_argument("--seconds", type=float, help="record for this long instead")
     p.add_argument("--format", default="studio", choices=("studio", "cli", "packets", "pcap"))

@@ -43,6 +43,7 @@ SOURCES = ("sim", "emulated-board", "emulated-dca1000", "board", "dca1000")
 
 
 def register(sub) -> None:
+    from fmcw.cli.options import add_overwrite_option
     from fmcw.pointcloud import POWER_FIELDS
 
     p = sub.add_parser("live", help="live skeletons from two radars, shown on a web page",
@@ -60,7 +61,9 @@ def register(sub) -> None:
     p.add_argument("--port", type=int, default=8765, help="port of the page (0: any free port; default 8765)")
     p.add_argument("--no-web", action="store_true", help="do not serve the page")
     p.add_argument("--duration-s", type=float, default=None, help="stop by itself after this long")
-    p.add_argument("--record", default=None, metavar="DIR", help="record inputs, skeletons and metrics into DIR")
+    p.add_argument("--record", default=None, metavar="DIR", help="record inputs, skeletons and metrics into DIR "
+                                                                  "(one that holds files already needs --overwrite)")
+    add_overwrite_option(p, "--record")
     p.add_argument("--backend", default="auto", choices=("auto", "eager", "torchscript", "int8", "lowrank", "onnx"),
                    help="inference backend (auto: the fastest within --tolerance-cm of fp32, checked at start; "
                         "a temporal model runs its rolling window with eager or int8)")
@@ -185,6 +188,7 @@ def format_metrics(m: dict) -> str:
 
 
 def _handler(args) -> int:
+    from fmcw.atomicio import check_output_folder
     from fmcw.errors import FmcwError, ParameterError
     from fmcw.pointcloud import DEFAULT_POWER_FIELD
     from pose.checkpoint import load_checkpoint
@@ -197,6 +201,8 @@ def _handler(args) -> int:
         raise ParameterError(f"--duration-s = {args.duration_s} is outside the allowed range (0, inf)")
     if not 0 <= args.port <= 65535:
         raise ParameterError(f"--port = {args.port} is outside the allowed range [0, 65535]")
+    if args.record:
+        check_output_folder(args.record, overwrite=args.overwrite, option="--record")
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     model = load_checkpoint(args.model)
     if model.encoder is None or model.encoder.kind != "mmpose-image":

@@ -63,6 +63,14 @@ def add_cfg_override_option(parser):
                              "command refuses: decoding with another profile gives wrong numbers)")
 
 
+def add_overwrite_option(parser, option: str = "-o"):
+    """``--overwrite``: write into an output folder that holds files already (see
+    :func:`fmcw.atomicio.check_output_folder`)."""
+    parser.add_argument("--overwrite", action="store_true",
+                        help=f"write into the {option} folder even when it holds files already (files of the same "
+                             "names are replaced); without it such a folder is refused")
+
+
 def progress_bar(total, unit, quiet):
     """A tqdm bar on stderr, hidden when ``quiet`` or when stderr is not a terminal."""
     from tqdm import tqdm

@@ -7,7 +7,7 @@ Usage::
                   [--point R_M,V_MPS,AZ_DEG[,EL_DEG,RCS_DBSM] ...]
                   [--format studio|cli|packets|pcap] [--mode fast|exact]
                   [--no-noise] [--no-clutter] [--realistic-frontend]
-                  [--scatterers N] [--people N] [--start-utc ISO] [--quiet]
+                  [--scatterers N] [--people N] [--start-utc ISO] [--quiet] [--overwrite]
 
 The paper's two radars (R-1, and R-2 at the same place turned 90° to
 measure elevation) record the scene with the same chirp profile (``--cfg``,
@@ -48,6 +48,8 @@ the same captures and skeletons (the sidecar's creation time and, without
 
 from __future__ import annotations
 
+from .options import add_overwrite_option
+
 __all__ = ["register"]
 
 
@@ -63,7 +65,9 @@ def register(sub) -> None:
     p.add_argument("--frames", type=int, default=20, metavar="N", help="frames to simulate (default 20)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of body, motion, clutter and noise "
                                                                      "(default 0)")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (created)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (created; one that holds "
+                                                                         "files already needs --overwrite)")
+    add_overwrite_option(p)
     p.add_argument("--point", action="append", default=[], metavar="R_M,V_MPS,AZ_DEG[,EL_DEG,RCS_DBSM]",
                    help="add a point target relative to R-1 (repeatable)")
     p.add_argument("--format", choices=tuple(CAPTURE_NAMES), default="studio",
@@ -84,9 +88,11 @@ def register(sub) -> None:
 
 
 def _handler(args) -> int:
+    from ..atomicio import check_output_folder
     from ..config import load_config
     from ..simulate import run_simulation
 
+    check_output_folder(args.output, overwrite=args.overwrite)
     cfg = load_config(args.cfg)
     summary = run_simulation(cfg, args.scene, args.frames, args.seed, args.output, points=args.point,
                              capture_format=args.format, mode=args.mode, noise=not args.no_noise,
