@@ -6,13 +6,18 @@ demos size each FFT to the next power of two of its input).
 
 from __future__ import annotations
 
-__all__ = ["SPEED_OF_LIGHT_MPS", "BOLTZMANN_J_PER_K", "is_power_of_two", "next_power_of_two"]
+__all__ = ["SPEED_OF_LIGHT_MPS", "BOLTZMANN_J_PER_K", "DATA_PORT_MAGIC_WORD", "is_power_of_two", "next_power_of_two"]
 
 #: Speed of light in vacuum, m/s (exact, SI).
 SPEED_OF_LIGHT_MPS = 299_792_458.0
 
 #: Boltzmann constant, J/K (exact, SI 2019).
 BOLTZMANN_J_PER_K = 1.380649e-23
+
+#: The magic word that starts every packet of a TI mmWave demo's data port (UART TLV output): the
+#: uint16 words 0x0102, 0x0304, 0x0506, 0x0708, little-endian. Parsed by :mod:`hw.uart`; capture readers
+#: recognise a data-port recording by it.
+DATA_PORT_MAGIC_WORD = bytes([0x02, 0x01, 0x04, 0x03, 0x06, 0x05, 0x08, 0x07])
 
 
 def is_power_of_two(n: int) -> bool:

@@ -90,6 +90,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fmcw.constants import DATA_PORT_MAGIC_WORD
 from fmcw.errors import CaptureError, ConfigError, FmcwError, HardwareError, ParameterError
 from fmcw.pointcloud import POINT_DTYPE, PointCloud
 
@@ -120,7 +121,7 @@ __all__ = [
 ]
 
 #: The sync word at the start of every packet.
-MAGIC_WORD = bytes([0x02, 0x01, 0x04, 0x03, 0x06, 0x05, 0x08, 0x07])
+MAGIC_WORD = DATA_PORT_MAGIC_WORD
 
 #: Packets are padded to a multiple of this many bytes.
 SEGMENT_BYTES = 32

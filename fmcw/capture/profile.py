@@ -62,6 +62,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..constants import DATA_PORT_MAGIC_WORD
 from ..errors import CaptureError, ConfigError, FmcwError, ParameterError
 
 __all__ = [
@@ -525,7 +526,9 @@ def check_capture_input(path) -> None:
     """Refuse, by content, files that are not DCA1000 captures.
 
     A TI chirp profile (``.cfg`` text), a JSON file (a sidecar), an NPZ
-    (point file) or NPY array, or any other text file. Raw ADC data
+    (point file) or NPY array, a recording of a TI demo's data port (its
+    packets' magic word in the first 4 KiB: ``fmcw board parse`` reads
+    those), or any other text file. Raw ADC data
     (little-endian int16) practically never reads as text over its first
     4 KiB. Missing files are left to the capture reader.
 
@@ -551,6 +554,11 @@ def check_capture_input(path) -> None:
                            "give the capture it came from)")
     if head.startswith(b"PK\x03\x04"):
         raise CaptureError(f"{p}: a zip/NPZ file (a point file?), not a DCA1000 capture")
+    at = head.find(DATA_PORT_MAGIC_WORD)
+    if at >= 0:
+        raise CaptureError(f"{p}: this is a data-port recording: use `fmcw board parse {p} -o POINTS.npz` (it "
+                           f"holds the TI demo's TLV packets, magic word {DATA_PORT_MAGIC_WORD.hex(' ')} at byte "
+                           f"{at}, not DCA1000 raw ADC data)")
     if not head or b"\x00" in head:
         return
     try:

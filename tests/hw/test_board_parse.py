@@ -304,3 +304,31 @@ def test_library_refusals_are_fmcw_errors(tmp_path):
         parse_recording(tmp_path / "absent.dat")
     with pytest.raises(FmcwError, match="chunk_bytes"):
         list(__import__("hw.uart").uart.read_recording(tmp_path / "absent.dat", chunk_bytes=0))
+
+
+@pytest.mark.parametrize("command", [["capture", "info", "{dat}"], ["capture", "info", "{dat}", "--flat"],
+                                     ["capture", "export", "{dat}", "-o", "{tmp}/f.npy"],
+                                     ["process", "{dat}", "-o", "{tmp}/p.npz"],
+                                     ["process", "{dat}", "--cfg", "{cfg}", "-o", "{tmp}/p.npz"],
+                                     ["plot", "{dat}", "--cfg", "{cfg}", "-o", "{tmp}/p.png"]])
+def test_a_data_port_recording_given_to_a_capture_reader_is_named_as_such(command, tmp_path, capsys):
+    """Issue 23: a .dat of the demo's data port is not raw ADC data: the capture readers recognise its magic
+    word (even when the recording starts mid-packet) and point to `fmcw board parse`, which reads it."""
+    from fmcw.cli import main
+    from fmcw.config import RadarConfig
+
+    data, truth = _sdk36_recording(XWR16XX, [1, 2, 3], np.random.default_rng(0), lead=300, tail=10)
+    dat = tmp_path / "rec.dat"
+    dat.write_bytes(data)
+    cfg = tmp_path / "profile.cfg"
+    RadarConfig.default().write(cfg)
+    argv = [a.format(dat=dat, tmp=tmp_path, cfg=cfg) for a in command]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    assert f"{dat}: this is a data-port recording: use `fmcw board parse" in err
+    assert "byte 300" in err  # where the first packet starts
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["profile.cfg", "rec.dat"]
+    # the advice holds
+    assert main(["board", "parse", str(dat), "-o", str(tmp_path / "points.npz")]) == 0
+    assert len(load_npz(tmp_path / "points.npz")) == 3
