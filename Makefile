@@ -39,7 +39,9 @@ demo: $(STAMP)
 	$(FMCW) process $(DEMO)/sim/R-2/adc_data.bin --position-m 0,0,1 --roll-deg -90 --no-peak-grouping -o $(DEMO)/r2_points.npz
 	$(FMCW) plot $(DEMO)/sim/R-1/adc_data.bin --frame 20 --kind range-doppler -o $(DEMO)/r1_range_doppler.png
 	$(FMCW) plot $(DEMO)/sim/R-1/adc_data.bin --frame 20 --kind range-azimuth -o $(DEMO)/r1_range_azimuth.png
-	$(FMCW) plot $(DEMO)/sim/R-2/adc_data.bin --frame 20 --kind points --position-m 0,0,1 --roll-deg -90 -o $(DEMO)/r2_points.png
+	$(FMCW) plot $(DEMO)/sim/R-2/adc_data.bin --frame 20 --kind points --view side --position-m 0,0,1 --roll-deg -90 \
+		--no-peak-grouping -o $(DEMO)/r2_points.png
+	$(FMCW) plot $(DEMO)/r1_points.npz --overlay $(DEMO)/r2_points.npz --frames 20 --kind side -o $(DEMO)/both_radars_side.png
 	$(FMCW) pose train --data sim --parts train --epochs 5 --seed 0 -o $(DEMO)/mmpose_sim.pt
 	$(FMCW) pose predict $(DEMO)/mmpose_sim.pt $(DEMO)/r1_points.npz --r2 $(DEMO)/r2_points.npz \
 		--truth $(DEMO)/sim/skeleton.npz --figure $(DEMO)/sim_skeletons.png -o $(DEMO)/sim_skeletons.npz

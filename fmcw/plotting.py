@@ -34,8 +34,8 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["KINDS", "CAPTURE_KINDS", "COLORS", "plot_capture_frame", "plot_point_file", "plot_clouds",
-           "view_geometry"]
+__all__ = ["KINDS", "CAPTURE_KINDS", "COLORS", "MIN_VELOCITY_SCALE_MPS", "plot_capture_frame", "plot_point_file",
+           "plot_clouds", "clouds_figure", "view_geometry"]
 
 KINDS = ("top", "side", "3d")
 #: What :func:`plot_capture_frame` draws.
@@ -131,11 +131,22 @@ def _fans(geom, range_m):
     return out
 
 
+#: Smallest half-range of the velocity colour scale, m/s: a static scene (every point at 0 m/s) still gets a
+#: scale on which walking speeds stand out.
+MIN_VELOCITY_SCALE_MPS = 0.5
+#: Every point has a dark edge, so that the colour map's white (0 m/s) stays visible on the white axes.
+_POINT_EDGE = {"edgecolors": "0.2", "linewidths": 0.5}
+#: Least margin round the points and radars of a point picture, m.
+_MARGIN_M = 0.5
+#: Marker of each radar's points, in the order the layers are given (R-1, R-2, ...).
+_MARKERS = ("o", "^", "s", "D")
+
+
 def _colour(points, color):
     if color == "velocity":
         v = np.asarray(points["velocity_mps"], float)
-        lim = float(np.nanmax(np.abs(v))) if v.size and np.isfinite(v).any() else 1.0
-        lim = max(lim, 1e-3)
+        lim = float(np.nanmax(np.abs(v))) if v.size and np.isfinite(v).any() else 0.0
+        lim = max(lim, MIN_VELOCITY_SCALE_MPS)
         return v, dict(cmap="RdBu_r", vmin=-lim, vmax=lim), "radial velocity (m/s, + away; 0 = white)"
     s = np.asarray(points["snr_db"], float)
     if not np.isfinite(s).any():
@@ -146,7 +157,8 @@ def _colour(points, color):
 _VIEW_AXES = {"top": (0, 1), "side": (1, 2)}
 
 
-def plot_clouds(clouds, provenance, output, *, kind="top", color="velocity", gif=False, title="", what="points"):
+def plot_clouds(clouds, provenance, output, *, kind="top", color="velocity", gif=False, title="", what="points",
+                overlays=(), name=None):
     """Draw ``clouds`` (sequence of :class:`fmcw.pointcloud.PointCloud`) to ``output``.
 
     Parameters
@@ -162,99 +174,206 @@ def plot_clouds(clouds, provenance, output, *, kind="top", color="velocity", gif
     color : {"velocity", "snr"}
     gif : bool
         An animation over the frames (matplotlib's Pillow writer).
+    overlays : sequence of (name, clouds, provenance)
+        Other radars drawn in the same axes (e.g. R-2 with R-1), each with
+        its own radar marker, field of view and point marker; their frames
+        are matched to those of ``clouds`` by frame number.
+    name : str, optional
+        Legend name of ``clouds``'s radar (default "radar", or "R-1" with overlays).
     """
-    if kind not in KINDS:
-        raise ParameterError(f"--kind = {kind!r} is not one of {KINDS}")
-    if color not in COLORS:
-        raise ParameterError(f"--color = {color!r} is not one of {COLORS}")
     out = os.fspath(output)
     if gif and not out.lower().endswith(".gif"):
         raise ParameterError(f"-o {out}: with --gif the output must be a .gif file")
     clouds = list(clouds)
-    allpts = np.concatenate([c.points for c in clouds]) if clouds else None
+    fig, update = _clouds_figure(clouds, provenance, kind=kind, color=color, gif=gif, title=title, what=what,
+                                 overlays=overlays, name=name)
+    import matplotlib.pyplot as plt
+
+    try:
+        if gif:
+            from matplotlib.animation import FuncAnimation, PillowWriter
+
+            anim = FuncAnimation(fig, update, frames=len(clouds), blit=False)
+            period = _frame_period_ms(clouds)
+            anim.save(out, writer=PillowWriter(fps=max(1.0, min(30.0, 1000.0 / period))))
+        else:
+            fig.savefig(out, dpi=110)
+    except OSError as exc:
+        raise ParameterError(f"-o {out}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
+    return out
+
+
+def clouds_figure(clouds, provenance, *, kind="top", color="velocity", title="", what="points", overlays=(),
+                  name=None):
+    """The figure :func:`plot_clouds` writes, open (the caller closes it: ``plt.close(fig)``)."""
+    return _clouds_figure(list(clouds), provenance, kind=kind, color=color, gif=False, title=title, what=what,
+                          overlays=overlays, name=name)[0]
+
+
+def _clouds_figure(clouds, provenance, *, kind, color, gif, title, what, overlays, name):
+    """``(figure, update)``: the picture, and with ``gif`` the function that draws GIF frame ``k`` instead."""
+    if kind not in KINDS:
+        raise ParameterError(f"--kind = {kind!r} is not one of {KINDS}")
+    if color not in COLORS:
+        raise ParameterError(f"--color = {color!r} is not one of {COLORS}")
+    if gif and overlays:
+        raise ParameterError("--gif draws one point file; leave out --overlay")
+    layers = [(name or ("R-1" if overlays else "radar"), clouds, view_geometry(provenance))]
+    frames_wanted = {c.frame for c in clouds}
+    for other_name, other, other_prov in overlays:
+        layers.append((other_name, [c for c in other if c.frame in frames_wanted], view_geometry(other_prov)))
+    every_cloud = [c for _n, cl, _g in layers for c in cl]
+    allpts = np.concatenate([c.points for c in every_cloud]) if every_cloud else None
     if allpts is None or allpts.size == 0:
         raise ParameterError(f"{what}: no points in the requested frames")
     picked = _colour(allpts, color)
     if picked is None:
         raise ParameterError(f"{what}: --color snr, but the points carry no SNR (all NaN); use --color velocity")
     _, cargs, clabel = picked
-    geom = view_geometry(provenance)
-    xyz = np.stack([allpts["x_m"], allpts["y_m"], allpts["z_m"]], -1).astype(float)
-    r_far = geom["max_range_m"] or float(np.nanmax(np.linalg.norm(xyz - geom["position_m"], axis=1))) * 1.1 or 1.0
-    fans = _fans(geom, r_far)
+    xyz_all = _xyz(allpts)
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(7, 6))
-    if kind == "3d":
-        ax = fig.add_subplot(projection="3d")
-    else:
-        ax = fig.add_subplot()
+    fig = plt.figure(figsize=(7.5, 6.5), layout="constrained")
+    ax = fig.add_subplot(projection="3d") if kind == "3d" else fig.add_subplot()
     ij = _VIEW_AXES.get(kind)
 
     def project(p):
         p = np.atleast_2d(p)
         return (p[:, 0], p[:, 1], p[:, 2]) if ij is None else (p[:, ij[0]], p[:, ij[1]])
 
-    for name, line in fans:
-        ax.plot(*project(line), color="0.5", lw=1.0, ls="-" if name.startswith("azimuth") else "--", label=name)
-    ax.scatter(*project(geom["position_m"]), marker="s", s=60, color="k", label="radar", zorder=5)
-    bore = geom["position_m"] + geom["rotation"][:, 1] * 0.15 * r_far
-    ax.plot(*project(np.vstack([geom["position_m"], bore])), color="k", lw=2)
-    # fixed limits over all frames (the GIF must not jump)
-    every = np.vstack([xyz] + [f[1] for f in fans])
+    # fixed limits over all frames (the GIF must not jump): the points and the radars, with a margin; the
+    # field of view runs on out of the picture where it is larger (a person stays big enough to see)
+    every = np.vstack([xyz_all] + [g["position_m"][None, :] for _n, _c, g in layers])
     lo, hi = np.nanmin(every, 0), np.nanmax(every, 0)
-    pad = 0.05 * max(float(np.max(hi - lo)), 1e-3)
+    pad = max(0.1 * float(np.max(hi - lo)), _MARGIN_M)
     lo, hi = lo - pad, hi + pad
+    labels = layers[0][2]["labels"]
+    if len(layers) > 1 and any(g["labels"] != labels for _n, _c, g in layers[1:]):
+        labels = _shared_labels(layers)
     names = "xyz"
     if ij is None:
         ax.set_xlim(lo[0], hi[0]), ax.set_ylim(lo[1], hi[1]), ax.set_zlim(lo[2], hi[2])
-        ax.set_xlabel(geom["labels"]["x"], fontsize=7), ax.set_ylabel(geom["labels"]["y"], fontsize=7)
-        ax.set_zlabel(geom["labels"]["z"], fontsize=7)
+        ax.set_aspect("equal")
+        from matplotlib.ticker import MaxNLocator
+
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_major_locator(MaxNLocator(5))
+        # the short names: what each board measures along an axis is in the top and side views' labels
+        ax.set_xlabel(_short(labels["x"]), fontsize=8), ax.set_ylabel(_short(labels["y"]), fontsize=8)
+        ax.set_zlabel(_short(labels["z"]), fontsize=8)
     else:
-        ax.set_xlim(lo[ij[0]], hi[ij[0]]), ax.set_ylim(lo[ij[1]], hi[ij[1]])
-        ax.set_xlabel(geom["labels"][names[ij[0]]], fontsize=8)
-        ax.set_ylabel(geom["labels"][names[ij[1]]], fontsize=8)
+        a, b = ij
+        # equal metres on both axes in a square panel: the narrower axis gets the wider one's span (a view
+        # along which a board measures nothing, R-2 from the top, is not squashed into a strip)
+        span = max(hi[a] - lo[a], hi[b] - lo[b])
+        for axis, set_lim in ((a, ax.set_xlim), (b, ax.set_ylim)):
+            mid = 0.5 * (lo[axis] + hi[axis])
+            lo[axis], hi[axis] = mid - span / 2, mid + span / 2
+            set_lim(lo[axis], hi[axis])
         ax.set_aspect("equal", adjustable="box")
+        ax.set_xlabel(labels[names[a]], fontsize=8)
+        ax.set_ylabel(labels[names[b]], fontsize=8)
         ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=7)
+    for k, (layer_name, _cl, geom) in enumerate(layers):
+        r_far = geom["max_range_m"] or float(np.nanmax(np.linalg.norm(xyz_all - geom["position_m"], axis=1))) * 1.1
+        r_far = r_far or 1.0
+        tag = "" if len(layers) == 1 else f"{layer_name} "
+        colour = "0.55" if k == 0 else "tab:green"
+        for fan_name, line in _fans(geom, r_far):
+            ax.plot(*project(_clip(line, lo, hi)), color=colour, lw=1.0,
+                    ls="-" if fan_name.startswith("azimuth") else "--", label=tag + fan_name)
+        ax.scatter(*project(geom["position_m"]), marker="s" if k == 0 else "D", s=90 if k == 0 else 30,
+                   color="k" if k == 0 else "tab:green", label=f"{layer_name} position" if len(layers) > 1 else "radar",
+                   zorder=5 + k)
+        bore = geom["position_m"] + geom["rotation"][:, 1] * min(0.15 * r_far, 0.25 * float(np.min(hi - lo)))
+        ax.plot(*project(np.vstack([geom["position_m"], bore])), color="k" if k == 0 else "tab:green", lw=2)
 
-    def draw(frame_clouds, label):
-        pts = np.concatenate([c.points for c in frame_clouds])
-        p = np.stack([pts["x_m"], pts["y_m"], pts["z_m"]], -1).astype(float)
-        c = (pts["velocity_mps"] if color == "velocity" else pts["snr_db"]).astype(float)
-        sc = ax.scatter(*project(p), c=c, s=10, **cargs)
-        ax.set_title(f"{title}{label}, {len(pts)} points", fontsize=9)
-        return sc
+    state = {"artists": []}
 
-    try:
-        if gif:
-            from matplotlib.animation import FuncAnimation, PillowWriter
+    def draw(frame_numbers, label):
+        for art in state["artists"]:
+            art.remove()
+        state["artists"] = []
+        n = 0
+        for k, (layer_name, cl, _geom) in enumerate(layers):
+            chosen = [c for c in cl if c.frame in frame_numbers]
+            pts = np.concatenate([c.points for c in chosen]) if chosen else None
+            if pts is None or not len(pts):
+                continue
+            c = (pts["velocity_mps"] if color == "velocity" else pts["snr_db"]).astype(float)
+            sc = ax.scatter(*project(_xyz(pts)), c=c, s=14, marker=_MARKERS[k % len(_MARKERS)], zorder=4,
+                            label=f"{layer_name} points" if len(layers) > 1 else "points", **cargs, **_POINT_EDGE)
+            state["artists"].append(sc)
+            n += len(pts)
+        ax.set_title(f"{title}{label}, {n} points", fontsize=9)
+        return state["artists"]
 
-            sc = draw(clouds[:1], f"frame {clouds[0].frame}")
-            fig.colorbar(sc, ax=ax, label=clabel, shrink=0.8)
-            state = {"sc": sc}
+    frames = [c.frame for c in clouds]
+    if gif:
+        draw({frames[0]}, f"frame {frames[0]}")
 
-            def update(k):
-                state["sc"].remove()
-                state["sc"] = draw(clouds[k : k + 1], f"frame {clouds[k].frame}")
-                return (state["sc"],)
+        def update(k):
+            return tuple(draw({frames[k]}, f"frame {frames[k]}"))
+    else:
+        update = None
+        first, last = frames[0], frames[-1]
+        draw(set(frames), f"frame {first}" if len(clouds) == 1 else f"frames {first}-{last}")
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
 
-            anim = FuncAnimation(fig, update, frames=len(clouds), blit=False)
-            period = _frame_period_ms(clouds)
-            anim.save(out, writer=PillowWriter(fps=max(1.0, min(30.0, 1000.0 / period))))
+    bar = ScalarMappable(norm=Normalize(cargs["vmin"], cargs["vmax"]), cmap=cargs["cmap"])
+    if ij is None:  # below the 3-D axes: the z label sits on the right and must stay clear of it
+        fig.colorbar(bar, ax=ax, label=clabel, orientation="horizontal", shrink=0.6, pad=0.02, aspect=40)
+    else:
+        fig.colorbar(bar, ax=ax, label=clabel, shrink=0.8)
+    # below the axes, where it covers neither points nor tick labels
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=7)
+    return fig, update
+
+
+def _xyz(pts) -> np.ndarray:
+    return np.stack([pts["x_m"], pts["y_m"], pts["z_m"]], -1).astype(float)
+
+
+def _clip(line, lo, hi) -> np.ndarray:
+    """The polyline ``line`` (n, 3), resampled finely, NaN outside the box ``lo``..``hi`` (3-D axes do not clip)."""
+    line = np.asarray(line, float)
+    t = np.linspace(0.0, 1.0, 40, endpoint=False)
+    pieces = [a + (b - a) * t[:, None] for a, b in zip(line[:-1], line[1:])] + [line[-1:]]
+    fine = np.vstack(pieces)
+    inside = np.all((fine >= lo - 1e-9) & (fine <= hi + 1e-9), axis=1)
+    fine[~inside] = np.nan
+    return fine
+
+
+def _short(text: str) -> str:
+    """``x (m, right)`` of ``x (m, right; the board's azimuth)``."""
+    head = text.split(";")[0]
+    return head if head.endswith(")") else head + ")"
+
+
+def _shared_labels(layers) -> dict:
+    """Axis labels of several radars in world axes: the axis and, per radar, what it measures along it."""
+    out = {}
+    for a in "xyz":
+        head = layers[0][2]["labels"][a].split(";")[0].rstrip(")")
+        meanings = []
+        for layer_name, _c, g in layers:
+            text = g["labels"][a]
+            meanings.append((layer_name, text.split("; ", 1)[1].rstrip(")") if "; " in text else None))
+        said = {m for _n, m in meanings}
+        if said == {None}:
+            out[a] = head + ")"
+        elif len(said) == 1:  # the same for every radar
+            out[a] = f"{head}; {meanings[0][1]})"
         else:
-            first, last = clouds[0].frame, clouds[-1].frame
-            sc = draw(clouds, f"frame {first}" if len(clouds) == 1 else f"frames {first}-{last}")
-            fig.colorbar(sc, ax=ax, label=clabel, shrink=0.8)
-            fig.savefig(out, dpi=110)
-    except OSError as exc:
-        raise ParameterError(f"-o {out}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        plt.close(fig)
+            out[a] = head + "; " + "; ".join(f"{n}: {m}" for n, m in meanings if m) + ")"
     return out
 
 
@@ -265,11 +384,13 @@ def _frame_period_ms(clouds) -> float:
     return 1000.0 * float(np.median(d)) if d.size else 100.0
 
 
-def plot_point_file(path, output, *, frames=None, kind="top", color="velocity", gif=False) -> dict:
+def plot_point_file(path, output, *, frames=None, kind="top", color="velocity", gif=False, overlays=()) -> dict:
     """Draw frames ``frames`` of a point file.
 
     ``frames`` is None (all), a ``range`` of positions in the file, or a
     callable ``frames(n_frames) -> range`` (e.g. a parsed ``--frames A:B``).
+    ``overlays``: other point files (another radar's, e.g. R-2's beside
+    R-1's) drawn in the same axes, their frames matched by frame number.
 
     Returns ``{"output", "n_frames", "n_points"}``; a file with no points in
     those frames is a :class:`~fmcw.errors.ParameterError`.
@@ -280,18 +401,34 @@ def plot_point_file(path, output, *, frames=None, kind="top", color="velocity", 
     if callable(frames):
         frames = frames(len(clouds))
     picked = [clouds[k] for k in (range(len(clouds)) if frames is None else frames)]
-    n_points = sum(len(c) for c in picked)
+    extra = []
+    for k, other in enumerate(overlays):
+        other_clouds, other_prov = load_npz(other, with_provenance=True)
+        extra.append((_radar_name(other_prov, f"radar {k + 2}"), other_clouds, other_prov))
+    wanted = {c.frame for c in picked}
+    n_points = sum(len(c) for c in picked) + sum(len(c) for _n, cl, _p in extra for c in cl if c.frame in wanted)
     if not picked or n_points == 0:
         sel = "" if frames is None else f" {frames.start}:{frames.stop}" if isinstance(frames, range) else ""
         raise ParameterError(f"{path}: no points in the requested frames{sel} (the file has {len(clouds)} frames, "
                              f"{sum(len(c) for c in clouds)} points)")
     name = os.path.basename(os.fspath(path))
-    plot_clouds(picked, prov, output, kind=kind, color=color, gif=gif, title=f"{name}: ", what=str(path))
+    if extra:
+        name = " + ".join([name] + [os.path.basename(os.fspath(o)) for o in overlays])
+    plot_clouds(picked, prov, output, kind=kind, color=color, gif=gif, title=f"{name}: ", what=str(path),
+                overlays=extra, name=_radar_name(prov, "R-1") if extra else None)
     return {"output": os.fspath(output), "n_frames": len(picked), "n_points": int(n_points)}
 
 
+def _radar_name(provenance, default: str) -> str:
+    """R-1 or R-2 for the paper's mountings (R-2 is turned about boresight), else ``default``."""
+    mounting = (provenance or {}).get("mounting") or {}
+    if mounting.get("axes") == "board" or not mounting:
+        return default
+    return "R-2" if abs(abs(float(mounting.get("roll_deg", 0))) - 90) < 1 else default
 
-def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler", title=None) -> dict:
+
+def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler", title=None, view="top",
+                       color="velocity") -> dict:
     """Draw one frame of ``capture`` as ``chain`` sees it, to the image ``output``.
 
     Parameters
@@ -309,10 +446,17 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
         1 count²); ``range-doppler``: the chain's detection matrix (mean channel
         power in dB) over range and radial velocity (+ away); ``range-azimuth``:
         beam power over range and azimuth, summed over Doppler, after TDM-MIMO
-        Doppler compensation; ``points``: the frame's points, x right and y
-        along boresight, coloured by radial velocity. The maps mark the points.
+        Doppler compensation; ``points``: the frame's points as a point file
+        of them would be drawn (:func:`plot_clouds`: the radar where the
+        chain's mounting puts it, its field of view, axes named for what the
+        board measures). The maps mark the points.
     title : str, optional
         Start of the title (default the capture's path).
+    view : {"top", "side", "3d"}
+        ``points``: the view (the paper's R-2 measures elevation: draw it
+        from the side).
+    color : {"velocity", "snr"}
+        ``points``: what colours the points.
 
     Returns
     -------
@@ -330,23 +474,42 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
         raise ParameterError(f"--frame = {frame} is outside the allowed range [{-n}, {n - 1}]")
     adc = capture[k]
     cloud = chain(adc, frame=k, timestamp_s=k * chain.cfg.frame_period_s)
+    if kind == "points":
+        from .provenance import chain_provenance
+
+        if not len(cloud):
+            raise ParameterError(f"{name} frame {k}: no points; nothing written to {os.fspath(output)}")
+        prov = chain_provenance(chain, source=name, producer="fmcw plot")
+        _save_figure(clouds_figure([cloud], prov, kind=view, color=color, title=f"{name} ", what=name), output)
+        return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud)}
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .atomicio import atomic_path
-
     fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
     try:
         label = _draw_capture_frame(ax, fig, kind, adc, chain, cloud)
         ax.set_title(f"{name} frame {k}{label}", fontsize=9)
+    except BaseException:
+        plt.close(fig)
+        raise
+    _save_figure(fig, output)
+    return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud)}
+
+
+def _save_figure(fig, output) -> None:
+    """Write ``fig`` atomically (:func:`fmcw.atomicio.atomic_path`) and close it."""
+    import matplotlib.pyplot as plt
+
+    from .atomicio import atomic_path
+
+    try:
         with atomic_path(output, what="-o") as tmp:
             fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)
-    return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud)}
 
 
 def _draw_capture_frame(ax, fig, kind, adc, chain, cloud) -> str:
@@ -395,13 +558,4 @@ def _draw_capture_frame(ax, fig, kind, adc, chain, cloud) -> str:
         fig.colorbar(m, ax=ax, label="beam power (dB)")
         ax.set_xlabel("azimuth (deg, + towards +x)")
         ax.set_ylabel("range (m)")
-    else:
-        if len(cloud):
-            sc = ax.scatter(cloud.x_m, cloud.y_m, c=cloud.velocity_mps, cmap="coolwarm", s=12)
-            fig.colorbar(sc, ax=ax, label="radial velocity (m/s)")
-        ax.set_xlabel("x (m, right)")
-        ax.set_ylabel("y (m, boresight)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(True, alpha=0.3)
-        return f", {len(cloud)} points"
     return ""

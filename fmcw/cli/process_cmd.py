@@ -11,8 +11,10 @@
 - ``fmcw plot CAPTURE [--cfg CFG] --frame K --kind range|range-doppler|
   range-azimuth|points -o FIG.png``: one frame of a capture.
 - ``fmcw plot POINTS.npz [--frames A:B] --kind top|side|3d [--color
-  velocity|snr] [--gif] -o FIG.png``: the clouds of a point file
-  (:func:`fmcw.plotting.plot_point_file`); chosen when the input is an NPZ.
+  velocity|snr] [--gif] [--overlay OTHER.npz] -o FIG.png``: the clouds of a
+  point file (:func:`fmcw.plotting.plot_point_file`), with another radar's
+  in the same axes; chosen when the input is an NPZ. A capture's ``--kind
+  points`` is drawn the same way, ``--view top|side|3d``.
 
 Without ``--cfg`` the capture's own profile is used (its sidecar, or the
 registry's for a registered file: :func:`fmcw.capture.find_capture_profile`);
@@ -92,8 +94,15 @@ def register(sub) -> None:
     p.add_argument("--kind", choices=_KINDS + _POINT_KINDS, default=None,
                    help="capture: range, range-doppler (default), range-azimuth, points; "
                         "point file: top (default), side, 3d")
+    p.add_argument("--view", choices=_POINT_KINDS, default="top",
+                   help="capture --kind points: top (default), side or 3d view (R-2, turned 90 degrees, measures "
+                        "elevation: draw it from the side)")
+    p.add_argument("--overlay", action="append", default=[], metavar="POINTS.npz",
+                   help="point file: another radar's point file drawn in the same axes (e.g. R-2's over R-1's), "
+                        "frames matched by number; repeatable")
     p.add_argument("--color", choices=("velocity", "snr"), default="velocity",
-                   help="point file: colour by radial velocity (diverging, centred on 0; default) or SNR")
+                   help="points: colour by radial velocity (diverging, centred on 0, at least +-0.5 m/s; "
+                        "default) or SNR")
     p.add_argument("--gif", action="store_true", help="point file: a GIF over the frames (-o FIG.gif)")
     p.add_argument("-o", "--output", required=True, metavar="FIG.png", help="output image")
     add_limit_options(p, ("max_points", "max_array_bytes"))  # --max-frames came with the capture limits
@@ -219,8 +228,11 @@ def _plot(args) -> int:
     if args.kind in _POINT_KINDS:
         raise ParameterError(f"--kind {args.kind} draws a point file (.npz), but {args.capture} is a capture; "
                              f"for a capture use --kind {'|'.join(_KINDS)}")
-    if args.frames is not None or args.gif:
-        raise ParameterError("--frames and --gif draw point files; for a capture give one --frame")
+    if args.frames is not None or args.gif or args.overlay:
+        raise ParameterError("--frames, --gif and --overlay draw point files; for a capture give one --frame")
+    if args.view != "top" and args.kind != "points":
+        raise ParameterError(f"--view {args.view} draws --kind points; --kind {args.kind or 'range-doppler'} has "
+                             "one view")
     args.kind = args.kind or "range-doppler"
     return _plot_capture(args)
 
@@ -232,8 +244,10 @@ def _plot_points(args) -> int:
     if args.kind in _KINDS:
         raise ParameterError(f"--kind {args.kind} draws a capture, but {args.capture} is a point file; "
                              f"use --kind {'|'.join(_POINT_KINDS)}")
+    if args.view != "top":
+        raise ParameterError("--view is for a capture's --kind points; for a point file use --kind top|side|3d")
     done = plot_point_file(args.capture, args.output, frames=lambda n: parse_frames(args.frames, n),
-                           kind=args.kind or "top", color=args.color, gif=args.gif)
+                           kind=args.kind or "top", color=args.color, gif=args.gif, overlays=args.overlay)
     print(f"wrote {done['output']}: {done['n_frames']} frames, {done['n_points']} points", file=sys.stderr)
     return 0
 
@@ -243,5 +257,6 @@ def _plot_capture(args) -> int:
 
     _cfg, chain, cap = _setup(args)
     with cap:
-        plot_capture_frame(cap, chain, args.output, frame=args.frame, kind=args.kind, title=args.capture)
+        plot_capture_frame(cap, chain, args.output, frame=args.frame, kind=args.kind, title=args.capture,
+                           view=args.view, color=args.color)
     return 0
