@@ -90,6 +90,10 @@ class Associator:
             self.unmatched[radar] += 1
         return None
 
+    def pending(self) -> dict:
+        """Frames of each radar still waiting for a partner."""
+        return {r: len(q) for r, q in self._pending.items()}
+
     def flush(self) -> None:
         """Count what is still pending as unmatched (at the end of a run)."""
         for r, q in self._pending.items():

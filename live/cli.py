@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import base64
 import json
+import signal
 import sys
 import threading
 
@@ -87,6 +88,19 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_handler)
+
+
+def _stop_on_sigterm(stop: threading.Event, log):
+    """SIGTERM (a service manager, ``kill``) ends the run as ``--duration-s`` does: the stages drain, the
+    recording is closed and the summary printed. Returns the handler it replaced (None off the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def on_term(signum, frame):
+        log("live: stopping (SIGTERM)")
+        stop.set()
+
+    return signal.signal(signal.SIGTERM, on_term)
 
 
 def make_source(args):
@@ -176,14 +190,25 @@ def _message(session, sk, every_metrics):
 
 
 def format_metrics(m: dict) -> str:
-    lines = [f"{m['skeletons']} skeletons in {m['elapsed_s']:.1f} s ({m['fps']:.1f} fps), {m['pairs']} pairs, "
-             f"unmatched R-1 {m['unmatched']['R-1']} R-2 {m['unmatched']['R-2']}",
-             f"{'stage':10s} {'median ms':>10s} {'p99 ms':>8s} {'frames':>7s}"]
+    """The end-of-run summary: where the frames went (counts that add up), the output rate, stage latencies."""
+    f = m["flow"]
+    lines = []
+    for r, c in f["radars"].items():
+        lines.append(f"{r} frames in {c['frames_in']:>6d} = {c['paired']} paired + {c['unmatched']} unmatched "
+                     f"(no {'R-2' if r == 'R-1' else 'R-1'} frame within the tolerance) + {c['dropped_in']} dropped "
+                     f"at its input queue (chain behind) + {c['dropped_assoc']} dropped at the association queue"
+                     + (f" + {c['pending']} waiting" if c["pending"] else "")
+                     + (f" + {c['in_stages']} in the stages" if c["in_stages"] else ""))
+    lines.append(f"pairs          {f['pairs']:>6d} = {f['skeletons']} skeletons out + {f['dropped_pose']} dropped at "
+                 "the pose queue (network behind)"
+                 + (f" + {f['pose_in_stages']} in the network" if f["pose_in_stages"] else ""))
+    lines.append(f"skeletons out  {m['skeletons']:>6d} in {m['elapsed_s']:.1f} s: {m['mean_fps']:.1f} per s on "
+                 f"average, {m['fps']:.1f} per s over the last {min(m['skeletons'], 64)}")
+    lines.append(f"{'stage':10s} {'median ms':>10s} {'p99 ms':>8s} {'frames':>7s}")
     for k, v in m["stages"].items():
         med = "-" if v["median_ms"] is None else f"{v['median_ms']:.2f}"
         p99 = "-" if v["p99_ms"] is None else f"{v['p99_ms']:.2f}"
         lines.append(f"{k:10s} {med:>10s} {p99:>8s} {v['count']:>7d}")
-    lines.append("drops: " + ", ".join(f"{k} {v}" for k, v in m["drops"].items()))
     return "\n".join(lines)
 
 
@@ -231,8 +256,11 @@ def _handler(args) -> int:
         log(f"live: serving {server.url}" + ("" if args.host in ("127.0.0.1", "localhost", "::1")
                                               else f" (on {args.host}: reachable from other machines)"))
     stop = threading.Event()
+    previous = _stop_on_sigterm(stop, log)
     try:
         session.start()
+        log("live: running" + (f" for {args.duration_s:g} s" if args.duration_s else "")
+            + " (Ctrl-C or SIGTERM stops it and prints the summary)")
         try:
             session.run(args.duration_s, stop)
         except KeyboardInterrupt:
@@ -243,6 +271,8 @@ def _handler(args) -> int:
         finally:
             if server is not None:
                 server.stop()
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
     m = session.metrics()
     m["backend"] = name
     if table:

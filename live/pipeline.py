@@ -92,7 +92,7 @@ class LiveSession:
         self.associator = Associator(tolerance_s)
         self.queues = {"in_R-1": DropOldestQueue(queue_frames, "in_R-1"),
                        "in_R-2": DropOldestQueue(queue_frames, "in_R-2"),
-                       "assoc": DropOldestQueue(2 * queue_frames, "assoc"),
+                       "assoc": DropOldestQueue(2 * queue_frames, "assoc", key=lambda item: item[0].radar),
                        "pose": DropOldestQueue(queue_frames, "pose")}
         self.meters = {s: StageMeter(s) for s in _STAGES}
         self.chains = {}
@@ -128,11 +128,13 @@ class LiveSession:
     def start(self) -> "LiveSession":
         self.warm_up()
         self._started = time.monotonic()
-        workers = [(self._radar_loop, r) for r in RADARS] + [(self._assoc_loop, None), (self._pose_loop, None)]
-        for fn, arg in workers:
+        # (the queue each stage reads, the stage), in the order frames flow
+        workers = [(f"in_{r}", self._radar_loop, r) for r in RADARS] + [("assoc", self._assoc_loop, None),
+                                                                         ("pose", self._pose_loop, None)]
+        for queue, fn, arg in workers:
             t = threading.Thread(target=self._guard, args=(fn, arg), name=f"live-{fn.__name__}-{arg}", daemon=True)
             t.start()
-            self._threads.append(t)
+            self._threads.append((queue, t))
         self.source.start(self._emit)
         return self
 
@@ -174,10 +176,16 @@ class LiveSession:
         try:
             self.source.stop()
         finally:
-            for q in self.queues.values():
-                q.close()
-            for t in self._threads:
-                t.join(5.0)
+            # stage by stage, in the order frames flow: each stage drains its queue into the next one before
+            # that one closes, so that no frame vanishes uncounted (see flow())
+            for stage in (("in_R-1", "in_R-2"), ("assoc",), ("pose",)):
+                for name in stage:
+                    self.queues[name].close()
+                for queue, t in self._threads:
+                    if queue in stage:
+                        t.join(5.0)
+            for name in self.queues:  # the stages never started
+                self.queues[name].close()
             self._threads = []
             self.associator.flush()
             if self.recorder is not None:
@@ -249,7 +257,7 @@ class LiveSession:
 
     # ------------------------------------------------------------------ metrics
     def fps(self) -> float:
-        """Skeletons per second over the last (up to 64) outputs."""
+        """Skeletons per second over the last (up to 64) outputs (``metrics()["mean_fps"]``: over the run)."""
         n = min(self.frames_out, self._out_times.size)
         if n < 2:
             return 0.0
@@ -257,12 +265,43 @@ class LiveSession:
         first = self._out_times[(self.frames_out - n) % self._out_times.size]
         return float((n - 1) / (last - first)) if last > first else 0.0
 
+    def flow(self) -> dict:
+        """Where every frame went, in counts that add up.
+
+        Per radar: ``frames_in`` (what the source delivered) = ``dropped_in``
+        (its input queue, the chain behind) + ``dropped_assoc`` (the
+        association queue) + ``paired`` + ``unmatched`` (no partner within
+        the tolerance) + ``pending`` (waiting for a partner) + ``in_stages``
+        (queued or being processed: 0 once the session stopped). And
+        ``pairs`` = ``dropped_pose`` (the pose queue, the network behind) +
+        ``skeletons`` + ``pose_in_stages``.
+        """
+        q = self.queues
+        pending = self.associator.pending()
+        radars = {}
+        for r in RADARS:
+            frames_in = int(q[f"in_{r}"].put_count)
+            dropped_in = int(q[f"in_{r}"].dropped)
+            dropped_assoc = int(q["assoc"].dropped_by.get(r, 0))
+            fates = dropped_in + dropped_assoc + self.associator.pairs + self.associator.unmatched[r] + pending[r]
+            radars[r] = {"frames_in": frames_in, "dropped_in": dropped_in, "dropped_assoc": dropped_assoc,
+                         "paired": int(self.associator.pairs), "unmatched": int(self.associator.unmatched[r]),
+                         "pending": int(pending[r]), "in_stages": frames_in - fates}
+        pairs = int(self.associator.pairs)
+        dropped_pose = int(q["pose"].dropped)
+        return {"radars": radars, "pairs": pairs, "dropped_pose": dropped_pose, "skeletons": int(self.frames_out),
+                "pose_in_stages": pairs - dropped_pose - int(self.frames_out)}
+
     def metrics(self) -> dict:
-        """JSON-ready: fps, skeletons, per-stage latency, queue drops, unmatched frames, source counters."""
+        """JSON-ready: fps, skeletons, per-stage latency, queue drops, unmatched frames, the :meth:`flow` of
+        the frames, source counters."""
+        elapsed = 0.0 if self._started is None else time.monotonic() - self._started
         return {
             "fps": self.fps(),
+            "mean_fps": self.frames_out / elapsed if elapsed > 0 else 0.0,
             "skeletons": int(self.frames_out),
-            "elapsed_s": 0.0 if self._started is None else time.monotonic() - self._started,
+            "elapsed_s": elapsed,
+            "flow": self.flow(),
             "stages": {k: m.summary() for k, m in self.meters.items()},
             "drops": {k: q.dropped for k, q in self.queues.items()},
             "pairs": self.associator.pairs,

@@ -40,16 +40,20 @@ class DropOldestQueue:
         Capacity (>= 1).
     name : str
         For metrics.
+    key : callable, optional
+        ``key(item)``: what :attr:`dropped_by` counts the drops by (e.g. the radar of a frame).
 
     Attributes
     ----------
     dropped : int
         Items thrown away because the consumer was behind.
+    dropped_by : dict
+        With ``key``: the drops by ``key(item)``.
     put_count : int
         Items offered.
     """
 
-    def __init__(self, maxlen: int, name: str = "queue"):
+    def __init__(self, maxlen: int, name: str = "queue", key=None):
         if int(maxlen) < 1:
             raise ParameterError(f"queue length = {maxlen!r} of {name!r} is outside the allowed range [1, inf)")
         self.name = name
@@ -58,6 +62,8 @@ class DropOldestQueue:
         self._cond = threading.Condition()
         self._closed = False
         self.dropped = 0
+        self.dropped_by = collections.Counter()
+        self._key = key
         self.put_count = 0
 
     def put(self, item) -> bool:
@@ -68,8 +74,10 @@ class DropOldestQueue:
             self.put_count += 1
             ok = True
             while len(self._items) >= self.maxlen:
-                self._items.popleft()
+                gone = self._items.popleft()
                 self.dropped += 1
+                if self._key is not None:
+                    self.dropped_by[self._key(gone)] += 1
                 ok = False
             self._items.append(item)
             self._cond.notify()

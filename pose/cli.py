@@ -426,7 +426,10 @@ def _predict(args) -> int:
 
         shown = np.flatnonzero(np.isfinite(truth).all(axis=(1, 2))) if truth is not None else np.arange(len(joints))
         pick = shown[np.linspace(0, shown.size - 1, min(4, shown.size)).astype(int)] if shown.size else []
-        plot_skeletons(joints, truth, args.figure, frames=pick)
+        plot_skeletons(joints, truth, args.figure, frames=pick, clouds=clouds, clouds_r2=clouds_r2,
+                       title=f"{args.points}" + (f" + {args.r2}" if args.r2 else "") + ": the radars' points, "
+                             + ("predicted (red) and true (black) skeletons" if truth is not None else
+                                "predicted skeletons"))
         print(f"figure: {args.figure}")
     return 0
 

@@ -76,34 +76,59 @@ def plot_mae_per_joint(per_joint_mae_cm, path, title="MAE per joint") -> Path:
     return Path(path)
 
 
-def plot_skeletons(pred_m, true_m, path, frames=None, n=4) -> Path:
-    """Predicted (red) and ground-truth (black; ``true_m=None``: none) skeletons, front (x–z) and side (y–z) views."""
+def plot_skeletons(pred_m, true_m, path, frames=None, n=4, *, clouds=None, clouds_r2=None, title=None) -> Path:
+    """Predicted (red) and ground-truth (black; ``true_m=None``: none) skeletons, front (x–z) and side (y–z) views.
+
+    Parameters
+    ----------
+    pred_m, true_m : array (n_frames, 25, 3)
+        World metres (x right, y depth, z up).
+    path : path-like
+        PNG to write.
+    frames : sequence of int, optional
+        Frames to draw (default ``n`` spread over the sequence).
+    clouds, clouds_r2 : Clouds, optional
+        R-1's and R-2's points of the same frames (:class:`pose.data.dataset.Clouds`, world axes), drawn under
+        the skeletons: what the network saw.
+    title : str, optional
+        The figure's title, e.g. the dataset and its split.
+    """
     plt = _plt()
     pred = np.asarray(pred_m)
     true = None if true_m is None else np.asarray(true_m)
     if frames is None:
         frames = np.linspace(0, pred.shape[0] - 1, min(n, pred.shape[0])).astype(int)
     frames = list(frames)
-    fig, axes = plt.subplots(2, len(frames), figsize=(3 * len(frames), 6.5), squeeze=False)
+    radars = [(name, c, style) for name, c, style in
+              (("R-1 points", clouds, dict(marker="o", color="tab:blue")),
+               ("R-2 points", clouds_r2, dict(marker="^", color="tab:green"))) if c is not None]
+    fig, axes = plt.subplots(2, max(1, len(frames)), figsize=(3.2 * max(1, len(frames)), 7.2), squeeze=False,
+                             layout="constrained")
     for c, f in enumerate(frames):
-        for r, (a, b, lab) in enumerate(((0, 2, "x (m)"), (1, 2, "y (m)"))):
+        for r, (a, b, lab) in enumerate(((0, 2, "x (m, right)"), (1, 2, "y (m, depth)"))):
             ax = axes[r, c]
+            for name, cl, style in radars:
+                pts = cl.frame(int(f))
+                ax.scatter(pts[:, a], pts[:, b], s=9, alpha=0.6, lw=0, label=f"{name}", zorder=1, **style)
             shown = ((pred[f], "tab:red", "predicted"),) if true is None else \
                 ((true[f], "k", "ground truth"), (pred[f], "tab:red", "predicted"))
             for sk, col, name in shown:
                 for i, j in BONES:
-                    ax.plot([sk[i, a], sk[j, a]], [sk[i, b], sk[j, b]], color=col, lw=1.5)
-                ax.plot(sk[:, a], sk[:, b], "o", color=col, ms=2.5, label=name)
+                    ax.plot([sk[i, a], sk[j, a]], [sk[i, b], sk[j, b]], color=col, lw=1.5, zorder=3)
+                ax.plot(sk[:, a], sk[:, b], "o", color=col, ms=2.5, label=name, zorder=3)
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_xlabel(lab)
+            ax.grid(True, alpha=0.3)
             if c == 0:
-                ax.set_ylabel("z (m)")
-            if r == 0:
-                ax.set_title(f"frame {f} (front)")
-            else:
-                ax.set_title("side")
-    axes[0, 0].legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
+                ax.set_ylabel("z (m, up)")
+            counts = ", ".join(f"{name.split()[0]} {len(cl.frame(int(f)))}" for name, cl, _s in radars)
+            view = "front" if r == 0 else "side"
+            ax.set_title(f"frame {f} ({view})" + (f"\n{counts} points" if counts else ""), fontsize=9)
+    if frames:
+        handles, labels = axes[0, 0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8, markerscale=1.5)
+    if title:
+        fig.suptitle(title, fontsize=10)
     _savefig(fig, path)
     plt.close(fig)
     return Path(path)
@@ -160,7 +185,10 @@ def write_figures(folder, summary: dict, arrays: dict, history: dict | None = No
         if p is not None:
             paths.append(p)
     paths.append(plot_mae_per_joint(arrays["per_joint_mae_cm"], out / "mae_per_joint.png"))
-    paths.append(plot_skeletons(arrays["pred_m"], arrays["true_m"], out / "skeletons.png", n=n_skeletons))
+    n = len(arrays["pred_m"])
+    paths.append(plot_skeletons(arrays["pred_m"], arrays["true_m"], out / "skeletons.png", n=n_skeletons,
+                                title=f"{summary.get('data') or 'unnamed data'}: predicted and true skeletons, "
+                                      f"{min(n_skeletons, n)} of {n} frames"))
     e = arrays["euclid_cm"].mean(axis=0)
     b = arrays["baseline_euclid_cm"].mean(axis=0)
     paths.append(plot_euclid_vs_baseline(e, b, out / "euclid_vs_baseline.png"))

@@ -27,7 +27,7 @@ import zlib
 
 from ..errors import FmcwError
 from ..limits import use_limits
-from .options import limits_from_args
+from .options import compile_notice, limits_from_args
 
 __all__ = ["main", "build_parser", "iter_commands"]
 
@@ -134,7 +134,7 @@ def main(argv=None) -> int:
 
 def _run(args, verbose: bool) -> int:
     try:
-        with use_limits(limits_from_args(args)):
+        with use_limits(limits_from_args(args)), compile_notice():
             return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("fmcw: interrupted", file=sys.stderr)

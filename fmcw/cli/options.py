@@ -9,11 +9,13 @@ command, so a command only adds the options of the limits its readers check.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 
 from ..limits import DEFAULT_LIMITS, MIB, Limits
 
-__all__ = ["add_limit_options", "add_cfg_override_option", "add_overwrite_option", "refuse_overwrite", "limits_from_args", "progress_bar", "LIMIT_OPTION_NAMES", "PROFILE_LIMITS",
+__all__ = ["compile_notice", "COMPILE_ESTIMATE", "add_limit_options", "add_cfg_override_option", "add_overwrite_option", "refuse_overwrite", "limits_from_args", "progress_bar", "LIMIT_OPTION_NAMES", "PROFILE_LIMITS",
            "CAPTURE_LIMITS"]
 
 #: Limits field -> (option, dest, scale from the option's unit to the field's, help).
@@ -69,6 +71,47 @@ def add_overwrite_option(parser, option: str = "-o"):
     parser.add_argument("--overwrite", action="store_true",
                         help=f"write into the {option} folder even when it holds files already (files of the same "
                              "names are replaced); without it such a folder is refused")
+
+
+#: How long numba takes to compile the kernels of a first command: with an empty NUMBA_CACHE_DIR, on a busy
+#: 2-core machine, ``fmcw simulate`` took 9 s and then ``fmcw process`` 24 s (1.8 s once cached); the issue
+#: that asked for this line measured about 50 s for a first ``fmcw process``.
+COMPILE_ESTIMATE = "up to a minute on two cores"
+
+
+def _kernel_cache() -> str:
+    where = os.environ.get("NUMBA_CACHE_DIR")
+    return where if where else "the __pycache__ folders of the installed package"
+
+
+@contextlib.contextmanager
+def compile_notice(stream=None):
+    """Say once, when numba starts compiling a kernel, that it does (and only once per install).
+
+    The kernels are compiled on first use and cached (``@njit(cache=True)``):
+    the first command after an install waits for the compiler, silently
+    otherwise. numba's ``numba:compile`` event fires only when a kernel is
+    not in the cache, so the line appears on the first run, never on the
+    runs that load the kernels (and again only after the sources change).
+    """
+    from numba.core import event
+
+    out = sys.stderr if stream is None else stream
+
+    class _Once(event.Listener):
+        said = False
+
+        def on_start(self, ev):
+            if not self.said:
+                self.said = True
+                print(f"fmcw: compiling the radar kernels, once per install ({COMPILE_ESTIMATE}; later runs "
+                      f"load them from {_kernel_cache()})", file=out, flush=True)
+
+        def on_end(self, ev):
+            pass
+
+    with event.install_listener("numba:compile", _Once()):
+        yield
 
 
 def progress_bar(total, unit, quiet):
