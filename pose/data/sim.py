@@ -40,6 +40,7 @@ import hashlib
 import json
 import os
 import sys
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -48,7 +49,8 @@ import numpy as np
 from ..errors import DatasetError
 from .recorded import load_recording, save_recording
 
-__all__ = ["SIM_MOTIONS", "SimSpec", "sim_cache_dir", "generate_sim", "load_sim", "code_digest"]
+__all__ = ["SIM_MOTIONS", "SimSpec", "sim_cache_dir", "generate_sim", "load_sim", "code_digest",
+           "estimate_sim_seconds", "SIM_SECONDS_PER_RADAR_FRAME"]
 
 #: The mm-Pose paper's four motions, as scene kinds of :func:`fmcw.simulate.scene.make_scene`.
 SIM_MOTIONS = ("arms", "arm-left", "arm-right", "walk")
@@ -158,6 +160,22 @@ def _simulate_sequence(spec: SimSpec, subject: int, motion: str, cfg):
     return r1, r2, np.array(joints, np.float32), np.array(stamps)
 
 
+#: Seconds to simulate and process one frame of one radar with the default settings (128 loops, 300 body
+#: scatterers, room clutter), measured on a busy 2-core machine: an "arms" sequence of 40 frames took 3.0 s and a
+#: "walk" sequence 1.6 s for both radars.
+SIM_SECONDS_PER_RADAR_FRAME = 0.03
+
+
+def estimate_sim_seconds(spec: SimSpec, n_sequences: int) -> float:
+    """Rough time to simulate ``n_sequences`` of ``spec`` on two cores (linear in loops and scatterers)."""
+    scale = (spec.n_loops / 128) * (0.3 + 0.7 * spec.n_scatterers / 300)
+    return n_sequences * spec.frames_per_sequence * 2 * SIM_SECONDS_PER_RADAR_FRAME * scale
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
+
+
 def generate_sim(folder=None, spec: SimSpec | None = None, *, progress: bool = True) -> Path:
     """Simulate every missing sequence of ``spec`` into ``folder`` (default :func:`sim_cache_dir`)."""
     from fmcw.config import RadarConfig
@@ -169,10 +187,17 @@ def generate_sim(folder=None, spec: SimSpec | None = None, *, progress: bool = T
     (folder / "code_digest.txt").write_text(code_digest() + "\n")
     cfg = RadarConfig.default().replace(n_loops=int(spec.n_loops))
     todo = [s for s in spec.sequences() if not (folder / _file_name(*s)).is_file()]
+    if progress and todo:
+        print(f"the simulated dataset: simulating {len(todo)} of {len(spec.sequences())} sequences once "
+              f"({spec.frames_per_sequence} frames each, two radars), then cached in {folder}; about "
+              f"{_minutes(estimate_sim_seconds(spec, len(todo)))} on two cores", file=sys.stderr, flush=True)
+    t_start = time.monotonic()
     for i, (part, subject, motion) in enumerate(todo):
         if progress:
+            left = "" if i == 0 else \
+                f", about {_minutes((time.monotonic() - t_start) / i * (len(todo) - i))} left"
             print(f"simulating {part} subject {subject} {motion} ({i + 1}/{len(todo)}, "
-                  f"{spec.frames_per_sequence} frames, two radars)", file=sys.stderr, flush=True)
+                  f"{spec.frames_per_sequence} frames, two radars{left})", file=sys.stderr, flush=True)
         r1, r2, joints, stamps = _simulate_sequence(spec, subject, motion, cfg)
         final = folder / _file_name(part, subject, motion)
         tmp = folder / f".tmp_{final.name}"

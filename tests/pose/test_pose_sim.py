@@ -84,3 +84,32 @@ def test_cli_sim_place_reaches_the_loader(monkeypatch, capsys):
     assert seen["spec"] == "sim" and seen["fixed_place_m"] == (0.5, 2.5)
     assert main(["pose", "train", "--data", "sim", "--sim-place", "3", "-o", "x.pt"]) == 2
     assert "--sim-place" in capsys.readouterr().err
+
+
+def test_first_use_says_so_before_it_starts_with_an_estimate(tmp_path, monkeypatch, capsys):
+    """Issue 23: the first use of the simulated dataset takes minutes; it says so, with an estimate, before
+    the first sequence is simulated, and how long is left as it goes."""
+    import pose.data.sim as sim
+
+    monkeypatch.setenv("FMCW_CACHE", str(tmp_path))
+    opts = dict(n_train_people=2, n_test_people=1, frames_per_sequence=2, motions=("arms",), n_scatterers=60,
+                n_loops=16)
+    seen = []
+    real = sim._simulate_sequence
+
+    def spy(*args):
+        seen.append(capsys.readouterr().err)
+        return real(*args)
+
+    monkeypatch.setattr(sim, "_simulate_sequence", spy)
+    load_sim(**opts)
+    first = seen[0]
+    assert "the simulated dataset: simulating 3 of 3 sequences once (2 frames each, two radars)" in first
+    assert str(sim_cache_dir(SimSpec(**opts))) in first and "about" in first
+    assert "left" in seen[1] and "(2/3" in seen[1]
+    # the default dataset: a few minutes, as measured (120 sequences of 40 frames)
+    assert 120 < sim.estimate_sim_seconds(SimSpec(), len(SimSpec().sequences())) < 900
+    # cached: nothing to say
+    capsys.readouterr()
+    load_sim(**opts)
+    assert "simulating" not in capsys.readouterr().err
