@@ -35,7 +35,7 @@ import numpy as np
 from .errors import ParameterError
 
 __all__ = ["KINDS", "CAPTURE_KINDS", "COLORS", "MIN_VELOCITY_SCALE_MPS", "plot_capture_frame", "plot_point_file",
-           "plot_clouds", "clouds_figure", "view_geometry"]
+           "plot_clouds", "clouds_figure", "detection_db", "view_geometry"]
 
 KINDS = ("top", "side", "3d")
 #: What :func:`plot_capture_frame` draws.
@@ -499,6 +499,18 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
     return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud)}
 
 
+def detection_db(detection, settings) -> np.ndarray:
+    """The chain's detection matrix ``(n_range, n_doppler)`` as mean channel power in dB.
+
+    ``settings`` (:attr:`fmcw.chain.Chain.settings`) says how it was summed:
+    TI's log2 magnitudes (``detection == "log2"``, 20·log10(2) dB a unit) or
+    linear power, both over ``n_virtual`` channels.
+    """
+    if settings.detection == "log2":
+        return np.asarray(detection, float) * (20 * np.log10(2.0) / settings.n_virtual)
+    return 10 * np.log10(np.maximum(np.asarray(detection, float) / settings.n_virtual, 1e-12))
+
+
 def _save_figure(fig, output) -> None:
     """Write ``fig`` atomically (:func:`fmcw.atomicio.atomic_path`) and close it."""
     import matplotlib.pyplot as plt
@@ -526,12 +538,7 @@ def _draw_capture_frame(ax, fig, kind, adc, chain, cloud) -> str:
         ax.set_ylabel("power (dB re 1 count²)")
         ax.grid(True, alpha=0.3)
     elif kind == "range-doppler":
-        det = chain.detection_matrix()
-        if s.detection == "log2":
-            img = det * (20 * np.log10(2.0) / s.n_virtual)
-        else:
-            img = 10 * np.log10(np.maximum(det / s.n_virtual, 1e-12))
-        img = np.fft.fftshift(img, axes=1)
+        img = np.fft.fftshift(detection_db(chain.detection_matrix(), s), axes=1)
         vel = (np.arange(s.n_doppler) - s.n_doppler // 2) * s.velocity_bin_mps
         m = ax.imshow(img, origin="lower", aspect="auto",
                       extent=(vel[0], vel[-1] + s.velocity_bin_mps, rng_axis[0], rng_axis[-1] + s.range_bin_m))

@@ -178,12 +178,18 @@ def page_setup(source) -> dict:
 
 
 def _message(session, sk, every_metrics):
+    import numpy as np
+
     msg = {"frame": sk["frame"], "t": sk["timestamp_s"],
            "r1": sk["r1"][:, :3].round(3).tolist(), "r2": sk["r2"][:, :3].round(3).tolist(),
            "joints": sk["joints_m"].round(3).tolist()}
+    truth = sk.get("truth_m")
+    if truth is not None and bool(np.isfinite(truth).all()):  # the simulator's true joints (none: nobody there)
+        msg["truth"] = np.asarray(truth, float).round(3).tolist()
     rd = session.rd_map
     if rd is not None:
-        msg["rd"] = {"shape": list(rd.shape), "data": base64.b64encode(rd.tobytes()).decode("ascii")}
+        msg["rd"] = {"shape": list(rd["u8"].shape), "data": base64.b64encode(rd["u8"].tobytes()).decode("ascii"),
+                     "range_m": rd["range_m"], "velocity_mps": rd["velocity_mps"], "db": rd["db"]}
     if every_metrics:
         msg["metrics"] = session.metrics()
     return msg

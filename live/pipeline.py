@@ -25,13 +25,14 @@ from fmcw.pointcloud import DEFAULT_POWER_FIELD
 from .associate import RADARS, Associator
 from .stages import Closed, DropOldestQueue, StageMeter
 
-__all__ = ["LiveSession", "Skeleton", "rd_map_u8", "cloud_xyzp"]
+__all__ = ["LiveSession", "Skeleton", "rd_image", "cloud_xyzp"]
 
 _STAGES = ("chain_r1", "chain_r2", "associate", "encode", "model", "e2e")
 
 
 class Skeleton(dict):
-    """One output: ``frame``, ``timestamp_s``, ``joints_m`` (25, 3), ``r1``/``r2`` (n, 4: x, y, z, power) world axes."""
+    """One output: ``frame``, ``timestamp_s``, ``joints_m`` (25, 3), ``r1``/``r2`` (n, 4: x, y, z, power) world axes,
+    and ``truth_m`` (25, 3), the simulator's true joints (None from other sources)."""
 
 
 def cloud_xyzp(cloud, power_field: str = DEFAULT_POWER_FIELD) -> np.ndarray:
@@ -40,16 +41,34 @@ def cloud_xyzp(cloud, power_field: str = DEFAULT_POWER_FIELD) -> np.ndarray:
     return np.stack([p["x_m"], p["y_m"], p["z_m"], p[power_field], p["velocity_mps"]], axis=-1).astype(np.float32)
 
 
-def rd_map_u8(detection, size: int = 64) -> np.ndarray:
-    """A range-Doppler detection matrix ``(n_range, n_doppler)`` as uint8 ``(<=size, <=size)``, zero Doppler centred."""
-    d = np.asarray(detection, np.float64)
-    d = np.fft.fftshift(d, axes=1)
+def rd_image(chain, size: int = 64) -> dict:
+    """The chain's last range-Doppler map for the page: uint8 grey levels and what they mean.
+
+    Returns ``{"u8": (<=size, <=size) uint8 (range rows, zero Doppler centred), "range_m": [lo, hi],
+    "velocity_mps": [lo, hi]`` (edges of the image), ``"db": [lo, hi]``} (mean channel power in dB that grey
+    levels 0 and 255 stand for, as :func:`fmcw.plotting.detection_db` gives it).
+    """
+    from fmcw.plotting import detection_db
+
+    s = chain.settings
+    db = detection_db(chain.detection_matrix(), s)
+    u8, (lo, hi), (fr, fd) = _pool_u8(db, size)
+    n_r, n_d = u8.shape[0] * fr, u8.shape[1] * fd
+    v0 = -(s.n_doppler // 2) * s.velocity_bin_mps
+    return {"u8": u8, "range_m": [0.0, n_r * s.range_bin_m], "velocity_mps": [v0, v0 + n_d * s.velocity_bin_mps],
+            "db": [lo, hi]}
+
+
+def _pool_u8(d, size):
+    """Max-pool ``d`` (fftshifted along Doppler) to at most ``size`` square, scaled 5th percentile..max to 0..255."""
+    d = np.fft.fftshift(np.asarray(d, np.float64), axes=1)
     fr = max(1, d.shape[0] // size)
     fd = max(1, d.shape[1] // size)
     d = d[: d.shape[0] // fr * fr, : d.shape[1] // fd * fd]
     d = d.reshape(d.shape[0] // fr, fr, d.shape[1] // fd, fd).max(axis=(1, 3))
-    lo, hi = np.percentile(d, 5), d.max()
-    return np.clip((d - lo) / max(hi - lo, 1e-12) * 255.0, 0, 255).astype(np.uint8)
+    lo, hi = float(np.percentile(d, 5)), float(d.max())
+    u8 = np.clip((d - lo) / max(hi - lo, 1e-12) * 255.0, 0, 255).astype(np.uint8)
+    return u8, (lo, max(hi, lo + 1e-12)), (fr, fd)
 
 
 class LiveSession:
@@ -204,7 +223,7 @@ class LiveSession:
             if fr.adc is not None:
                 cloud = chain(fr.adc, frame=fr.frame, timestamp_s=fr.timestamp_s)
                 if radar == "R-1":
-                    self.rd_map = rd_map_u8(chain.detection_matrix())
+                    self.rd_map = rd_image(chain)
             else:
                 cloud = fr.cloud
                 if not self.source.world and len(cloud):
@@ -249,7 +268,7 @@ class LiveSession:
             self._out_times[self.frames_out % self._out_times.size] = time.monotonic()
             self.frames_out += 1
             sk = Skeleton(frame=int(f1.frame), timestamp_s=float(f1.timestamp_s), joints_m=joints,
-                          r1=p1[:, :4], r2=p2[:, :4])
+                          r1=p1[:, :4], r2=p2[:, :4], truth_m=f1.truth_m)
             if self.recorder is not None:
                 self.recorder.skeleton(sk)
             if self.on_output is not None:

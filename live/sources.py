@@ -71,6 +71,7 @@ class RadarFrame:
     adc: np.ndarray | None = None
     cloud: object = None
     arrival_s: float = 0.0
+    truth_m: np.ndarray | None = None  # the simulator's true joints (25, 3), world axes; None off the simulator
 
 
 def paper_mountings(position_m=(0.0, 0.0, 1.0)) -> dict:
@@ -247,6 +248,7 @@ class SimSource(Source):
 
         cfg = load_config(cfg)
         super().__init__(cfg)
+        self.joints_m = None
         if frames is None:
             frames, self.joints_m, sc = simulated_frames(cfg, scene, n_frames, seed, n_scatterers)
             self.mountings = {r.name: r.mounting for r in sc.radars}
@@ -265,8 +267,10 @@ class SimSource(Source):
             t = k * period
             if not pacer.wait(t):
                 return
+            truth = None if self.joints_m is None else self.joints_m[k % n]
             for radar, dt in (("R-1", 0.0), ("R-2", self.r2_offset_s)):
-                emit(RadarFrame(radar, k, t + dt, adc=self.frames[radar][k % n], arrival_s=time.perf_counter()))
+                emit(RadarFrame(radar, k, t + dt, adc=self.frames[radar][k % n], arrival_s=time.perf_counter(),
+                                truth_m=truth))
             self.stats["frames_sent"] = k = k + 1
 
 

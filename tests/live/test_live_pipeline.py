@@ -52,7 +52,7 @@ def test_sim_source_to_skeletons_records_and_replays(small_cfg, sim_frames, tiny
     # the person stands in front of the radars: points come out in world axes, above the floor, at depth
     pts = np.concatenate([o["r1"] for o in out])
     assert len(pts) > 0 and 0.5 < np.median(pts[:, 1]) < 6.0
-    assert s.rd_map is not None and s.rd_map.dtype == np.uint8
+    assert s.rd_map is not None and s.rd_map["u8"].dtype == np.uint8
     for stage in ("chain_r1", "chain_r2", "encode", "model", "e2e"):
         assert m["stages"][stage]["count"] == 12 and m["stages"][stage]["median_ms"] > 0
     doc = json.loads((tmp_path / "rec" / "live.json").read_text())
