@@ -44,7 +44,7 @@ SOURCES = ("sim", "emulated-board", "emulated-dca1000", "board", "dca1000")
 
 
 def register(sub) -> None:
-    from fmcw.cli.options import add_overwrite_option
+    from fmcw.cli.options import add_cfg_override_option, add_overwrite_option
     from fmcw.pointcloud import POWER_FIELDS
 
     p = sub.add_parser("live", help="live skeletons from two radars, shown on a web page",
@@ -56,6 +56,7 @@ def register(sub) -> None:
     p.add_argument("--replay", default=None, metavar="PATH",
                    help="replay a --record folder, a fmcw simulate folder, a point NPZ or a .dat recording")
     p.add_argument("--replay-r2", default=None, metavar="PATH", help="R-2's file for --replay of one-radar files")
+    add_cfg_override_option(p)
     p.add_argument("--speed", type=float, default=1.0, help="replay/emulation speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="replay from the start again at the end")
     p.add_argument("--host", default="127.0.0.1", help="address of the page (default 127.0.0.1, loopback)")
@@ -111,7 +112,8 @@ def make_source(args):
 
     sim = dict(scene=args.scene, n_frames=args.loop_frames, seed=args.seed, n_scatterers=args.scatterers)
     if args.replay is not None:
-        return S.ReplaySource(args.replay, r2_path=args.replay_r2, cfg=args.cfg, speed=args.speed, loop=args.loop)
+        return S.ReplaySource(args.replay, r2_path=args.replay_r2, cfg=args.cfg, speed=args.speed, loop=args.loop,
+                              cfg_overrides_sidecar=args.cfg_overrides_sidecar)
     if args.source == "sim":
         return S.SimSource(args.cfg, speed=args.speed, **sim)
     if args.source == "emulated-dca1000":

@@ -526,12 +526,15 @@ class ReplaySource(Source):
       the R-2 one, or a pose recording holding ``r2_*`` arrays;
     - a ``.dat`` data-port recording (board axes), with ``r2_path`` the R-2 one.
 
-    ``loop`` replays from the start again at the end (the timestamps go on).
+    ``loop`` replays from the start again at the end (the timestamps go on). A ``cfg`` given for a
+    ``fmcw simulate`` folder that contradicts its captures' profile is refused unless
+    ``cfg_overrides_sidecar`` (:func:`fmcw.capture.find_capture_profile`).
     """
 
     kind = "replay"
 
-    def __init__(self, path, *, r2_path=None, cfg=None, speed=1.0, loop=False, mountings=None):
+    def __init__(self, path, *, r2_path=None, cfg=None, speed=1.0, loop=False, mountings=None,
+                 cfg_overrides_sidecar=False):
         from fmcw.config import RadarConfig, load_config
 
         p = Path(path)
@@ -551,8 +554,13 @@ class ReplaySource(Source):
             from fmcw.simulate.sidecar import read_sidecar
 
             side = read_sidecar(p / "scene.json")
-            self.cfg = (RadarConfig.from_text(side["config"]["text"], source=str(p / "scene.json"))
-                        if cfg is None else load_config(cfg))
+            self.cfg = RadarConfig.from_text(side["config"]["text"], source=str(p / "scene.json"))
+            if cfg is not None:  # refused where it contradicts the captures' own profile, unless on purpose
+                from fmcw.capture import find_capture_profile
+
+                first = sorted((p / "R-1").glob("adc_data*"))
+                self.cfg = find_capture_profile(first[0] if first else p / "R-1" / "adc_data.bin", cfg,
+                                                overrides_sidecar=cfg_overrides_sidecar).config
             self.mountings = self._sidecar_mountings(side)
             self.raw = True
             starts = np.asarray(side.get("frames", {}).get("frame_start_s", []), np.float64)
