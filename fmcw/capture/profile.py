@@ -20,7 +20,8 @@ The sidecar (``format`` :data:`SIDECAR_FORMAT`, ``version`` 1)::
 
 :func:`find_capture_profile` looks, in this order, for
 
-1. the profile given (``--cfg``);
+1. the profile given (``--cfg``), refused when the capture's own (2. or 3.)
+   is another profile, unless ``overrides_sidecar`` (``--cfg-overrides-sidecar``);
 2. the sidecar ``<first part>.json`` and the ``.cfg`` it names (refused when
    the ``.cfg`` is missing or was changed since: its SHA-256 is in the sidecar);
 3. the sidecars of earlier versions: ``record.json`` (``fmcw capture record``)

@@ -15,7 +15,9 @@ Without ``--cfg`` the capture's own profile is used: the sidecar beside it
 (``fmcw simulate``, ``capture record`` and ``capture export`` write one), or
 the registry's for a registered file. With neither the command refuses (exit
 2) and names the profile it needs; it also refuses a capture whose size does
-not fit the profile (no complete frame, or not the size its sidecar records).
+not fit the profile (no complete frame, or not the size its sidecar records),
+a ``--cfg`` that contradicts its sidecar (unless ``--cfg-overrides-sidecar``)
+and a data-port recording (``fmcw board parse`` reads those).
 
 ``fmcw capture record`` comes from :func:`hw.cli.add_record_parser`, which
 :data:`fmcw.cli.commands.COMMANDS` adds under ``fmcw capture``.

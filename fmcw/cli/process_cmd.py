@@ -19,7 +19,8 @@
 Without ``--cfg`` the capture's own profile is used (its sidecar, or the
 registry's for a registered file: :func:`fmcw.capture.find_capture_profile`);
 without one, or when the capture's size does not fit the profile, the command
-refuses with exit 2. The summary on stderr says where the profile came from.
+refuses with exit 2; a ``--cfg`` that contradicts the capture's own profile is refused too (both named),
+unless ``--cfg-overrides-sidecar``. The summary on stderr says where the profile came from.
 Processing settings come from the profile; ``--no-clutter-removal``, ``--pfa`` and
 ``--extended-velocity`` override the common ones.
 """
