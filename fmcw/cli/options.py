@@ -79,6 +79,13 @@ def add_overwrite_option(parser, option: str = "-o"):
 COMPILE_ESTIMATE = "up to a minute on two cores"
 
 
+def _is_terminal(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or a closed stream
+        return False
+
+
 def _kernel_cache() -> str:
     where = os.environ.get("NUMBA_CACHE_DIR")
     return where if where else "the __pycache__ folders of the installed package"
@@ -93,6 +100,8 @@ def compile_notice(stream=None):
     otherwise. numba's ``numba:compile`` event fires only when a kernel is
     not in the cache, so the line appears on the first run, never on the
     runs that load the kernels (and again only after the sources change).
+    Like the progress bars, it is for a person at a terminal: when stderr
+    is not one (a pipe, a log) the output stays as it is.
     """
     from numba.core import event
 
@@ -102,7 +111,7 @@ def compile_notice(stream=None):
         said = False
 
         def on_start(self, ev):
-            if not self.said:
+            if not self.said and _is_terminal(out):
                 self.said = True
                 print(f"fmcw: compiling the radar kernels, once per install ({COMPILE_ESTIMATE}; later runs "
                       f"load them from {_kernel_cache()})", file=out, flush=True)
