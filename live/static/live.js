@@ -151,10 +151,13 @@ function drawStats(m) {
   let s = `skeletons out ${m.skeletons} in ${m.elapsed_s.toFixed(1)} s\n`;
   s += `  ${fmt(m.mean_fps)} per s on average, ${fmt(m.fps)} per s lately\n`;
   if (f) {
+    // the counts add up: what is not yet paired, dropped or out is still on its way through the stages
     for (const [r, c] of Object.entries(f.radars))
       s += `${r} in ${c.frames_in}: ${c.paired} paired, ${c.unmatched} unmatched,\n` +
-           `      dropped ${c.dropped_in} at input, ${c.dropped_assoc} at association\n`;
-    s += `pairs ${f.pairs}: ${f.skeletons} skeletons, ${f.dropped_pose} dropped at pose\n`;
+           `      dropped ${c.dropped_in} at input, ${c.dropped_assoc} at association` +
+           (c.pending + c.in_stages ? `, ${c.pending + c.in_stages} on the way` : "") + `\n`;
+    s += `pairs ${f.pairs}: ${f.skeletons} skeletons, ${f.dropped_pose} dropped at pose` +
+         (f.pose_in_stages ? `, ${f.pose_in_stages} on the way` : "") + `\n`;
   }
   s += `stage        median ms   p99 ms\n`;
   for (const [k, v] of Object.entries(m.stages)) s += `${k.padEnd(12)} ${fmt(v.median_ms).padStart(9)} ${fmt(v.p99_ms).padStart(8)}\n`;

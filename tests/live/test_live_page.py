@@ -137,6 +137,14 @@ def test_the_page_labels_what_it_draws(page, tmp_path):
         for i, a in enumerate(items):
             for b in items[i + 1:]:
                 assert not _overlap(a, b), (canvas, a, b)
+    # the counts beside the map add up (what is neither out nor dropped is said to be on its way)
+    import re
+
+    stats = driver.find_element("id", "stats").text
+    m = re.search(r"pairs (\d+): (\d+) skeletons, (\d+) dropped at pose(?:, (\d+) on the way)?", stats)
+    assert m, stats
+    pairs, out, dropped, on_way = (int(g or 0) for g in m.groups())
+    assert pairs == out + dropped + on_way, stats
     # the simulator's true skeleton: sent, said, drawn (white, under the green prediction)
     truth = np.array(msg["truth"])
     np.testing.assert_allclose(truth, src.joints_m[msg["frame"] % len(src.joints_m)], atol=1e-3)
