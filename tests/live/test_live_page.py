@@ -95,10 +95,13 @@ def test_the_page_labels_what_it_draws(page, tmp_path):
     session.start()
     assert _wait(driver, "return window.liveFrames >= 5"), "the page drew no frames"
     assert "waiting" not in driver.find_element("id", "note").text
+    # one snapshot of what was drawn with which message (frames keep arriving between script calls)
+    snap = driver.execute_script("return {msg: window.liveLast, text: window.liveText, "
+                                 "stats: document.getElementById('stats').textContent}")
     # grid numbers: every metre of the extent, on both axes of both views
     setup_extent = driver.execute_script("return setup.extent_m")
     for canvas, (h, v) in (("top", ("x", "y")), ("side", ("y", "z"))):
-        items = _texts(driver, canvas)
+        items = snap["text"][canvas]
         got = set(_numbers(items))
         for axis in (h, v):
             lo, hi = setup_extent[axis]
@@ -111,8 +114,8 @@ def test_the_page_labels_what_it_draws(page, tmp_path):
         assert sorted(t["text"] for t in radar) == ["R-1", "R-2"]
         assert not _overlap(*radar), radar
     # range-Doppler: both axes named, ticks inside the map's extent, a colour scale in dB with its numbers
-    msg = driver.execute_script("return window.liveLast")
-    rd = _texts(driver, "rd")
+    msg = snap["msg"]
+    rd = snap["text"]["rd"]
     names = {t["text"] for t in rd}
     assert {"radial velocity (m/s, + away)", "range (m)", "dB"} <= names, names
     v0, v1 = msg["rd"]["velocity_mps"]
@@ -133,14 +136,14 @@ def test_the_page_labels_what_it_draws(page, tmp_path):
     assert len(db_ticks) >= 2 and all(d0 - 1e-6 <= x <= d1 + 1e-6 for x in db_ticks), (db_ticks, d0, d1)
     # the page's labels do not cover each other anywhere
     for canvas in ("top", "side", "rd"):
-        items = [t for t in _texts(driver, canvas) if t["w"] > 0]
+        items = [t for t in snap["text"][canvas] if t["w"] > 0]
         for i, a in enumerate(items):
             for b in items[i + 1:]:
                 assert not _overlap(a, b), (canvas, a, b)
     # the counts beside the map add up (what is neither out nor dropped is said to be on its way)
     import re
 
-    stats = driver.find_element("id", "stats").text
+    stats = snap["stats"]
     m = re.search(r"pairs (\d+): (\d+) skeletons, (\d+) dropped at pose(?:, (\d+) on the way)?", stats)
     assert m, stats
     pairs, out, dropped, on_way = (int(g or 0) for g in m.groups())
