@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import base64
 import json
+import signal
 import sys
 import threading
 
@@ -45,6 +46,7 @@ SOURCES = ("sim", "emulated-board", "emulated-dca1000", "board", "dca1000")
 
 
 def register(sub) -> None:
+    from fmcw.cli.options import add_cfg_override_option, add_overwrite_option
     from fmcw.pointcloud import POWER_FIELDS
 
     p = sub.add_parser("live", help="live skeletons from two radars, shown on a web page",
@@ -56,6 +58,7 @@ def register(sub) -> None:
     p.add_argument("--replay", default=None, metavar="PATH",
                    help="replay a --record folder, a fmcw simulate folder, a point NPZ or a .dat recording")
     p.add_argument("--replay-r2", default=None, metavar="PATH", help="R-2's file for --replay of one-radar files")
+    add_cfg_override_option(p)
     p.add_argument("--speed", type=float, default=1.0, help="replay/emulation speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="replay from the start again at the end")
     p.add_argument("--host", default="127.0.0.1", help="address of the page (default 127.0.0.1, loopback)")
@@ -65,7 +68,9 @@ def register(sub) -> None:
                         "address when serving on 0.0.0.0 (repeatable; the page's own is always accepted)")
     p.add_argument("--no-web", action="store_true", help="do not serve the page")
     p.add_argument("--duration-s", type=float, default=None, help="stop by itself after this long")
-    p.add_argument("--record", default=None, metavar="DIR", help="record inputs, skeletons and metrics into DIR")
+    p.add_argument("--record", default=None, metavar="DIR", help="record inputs, skeletons and metrics into DIR "
+                                                                  "(one that holds files already needs --overwrite)")
+    add_overwrite_option(p, "--record")
     p.add_argument("--rerun", default=None, metavar="TARGET",
                    help="also stream to Rerun (extra rerun): a .rrd file, 'spawn' (a viewer), or a viewer's URL")
     p.add_argument("--backend", default="auto", choices=("auto", "eager", "torchscript", "int8", "lowrank", "onnx"),
@@ -95,6 +100,19 @@ def register(sub) -> None:
     p.set_defaults(func=_handler)
 
 
+def _stop_on_sigterm(stop: threading.Event, log):
+    """SIGTERM (a service manager, ``kill``) ends the run as ``--duration-s`` does: the stages drain, the
+    recording is closed and the summary printed. Returns the handler it replaced (None off the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def on_term(signum, frame):
+        log("live: stopping (SIGTERM)")
+        stop.set()
+
+    return signal.signal(signal.SIGTERM, on_term)
+
+
 def make_source(args):
     """The :class:`live.sources.Source` that the options ask for."""
     from fmcw.errors import ParameterError
@@ -103,7 +121,8 @@ def make_source(args):
 
     sim = dict(scene=args.scene, n_frames=args.loop_frames, seed=args.seed, n_scatterers=args.scatterers)
     if args.replay is not None:
-        return S.ReplaySource(args.replay, r2_path=args.replay_r2, cfg=args.cfg, speed=args.speed, loop=args.loop)
+        return S.ReplaySource(args.replay, r2_path=args.replay_r2, cfg=args.cfg, speed=args.speed, loop=args.loop,
+                              cfg_overrides_sidecar=args.cfg_overrides_sidecar)
     if args.source == "sim":
         return S.SimSource(args.cfg, speed=args.speed, **sim)
     if args.source == "emulated-dca1000":
@@ -181,28 +200,45 @@ def _tracker(args, source):
 
 
 def _message(session, sk, every_metrics):
+    import numpy as np
+
     msg = {"frame": sk["frame"], "t": sk["timestamp_s"],
            "r1": sk["r1"][:, :3].round(3).tolist(), "r2": sk["r2"][:, :3].round(3).tolist(),
            "joints": sk["joints_m"].round(3).tolist()}
     if "tracks" in sk:
         msg["tracks"] = [[t[0]] + [round(v, 3) for v in t[1:]] for t in sk["tracks"]]
+    truth = sk.get("truth_m")
+    if truth is not None and bool(np.isfinite(truth).all()):  # the simulator's true joints (none: nobody there)
+        msg["truth"] = np.asarray(truth, float).round(3).tolist()
     rd = session.rd_map
     if rd is not None:
-        msg["rd"] = {"shape": list(rd.shape), "data": base64.b64encode(rd.tobytes()).decode("ascii")}
+        msg["rd"] = {"shape": list(rd["u8"].shape), "data": base64.b64encode(rd["u8"].tobytes()).decode("ascii"),
+                     "range_m": rd["range_m"], "velocity_mps": rd["velocity_mps"], "db": rd["db"]}
     if every_metrics:
         msg["metrics"] = session.metrics()
     return msg
 
 
 def format_metrics(m: dict) -> str:
-    lines = [f"{m['skeletons']} skeletons in {m['elapsed_s']:.1f} s ({m['fps']:.1f} fps), {m['pairs']} pairs, "
-             f"unmatched R-1 {m['unmatched']['R-1']} R-2 {m['unmatched']['R-2']}",
-             f"{'stage':10s} {'median ms':>10s} {'p99 ms':>8s} {'frames':>7s}"]
+    """The end-of-run summary: where the frames went (counts that add up), the output rate, stage latencies."""
+    f = m["flow"]
+    lines = []
+    for r, c in f["radars"].items():
+        lines.append(f"{r} frames in {c['frames_in']:>6d} = {c['paired']} paired + {c['unmatched']} unmatched "
+                     f"(no {'R-2' if r == 'R-1' else 'R-1'} frame within the tolerance) + {c['dropped_in']} dropped "
+                     f"at its input queue (chain behind) + {c['dropped_assoc']} dropped at the association queue"
+                     + (f" + {c['pending']} waiting" if c["pending"] else "")
+                     + (f" + {c['in_stages']} in the stages" if c["in_stages"] else ""))
+    lines.append(f"pairs          {f['pairs']:>6d} = {f['skeletons']} skeletons out + {f['dropped_pose']} dropped at "
+                 "the pose queue (network behind)"
+                 + (f" + {f['pose_in_stages']} in the network" if f["pose_in_stages"] else ""))
+    lines.append(f"skeletons out  {m['skeletons']:>6d} in {m['elapsed_s']:.1f} s: {m['mean_fps']:.1f} per s on "
+                 f"average, {m['fps']:.1f} per s over the last {min(m['skeletons'], 64)}")
+    lines.append(f"{'stage':10s} {'median ms':>10s} {'p99 ms':>8s} {'frames':>7s}")
     for k, v in m["stages"].items():
         med = "-" if v["median_ms"] is None else f"{v['median_ms']:.2f}"
         p99 = "-" if v["p99_ms"] is None else f"{v['p99_ms']:.2f}"
         lines.append(f"{k:10s} {med:>10s} {p99:>8s} {v['count']:>7d}")
-    lines.append("drops: " + ", ".join(f"{k} {v}" for k, v in m["drops"].items()))
     return "\n".join(lines)
 
 
@@ -226,6 +262,7 @@ class _Sinks:
 
 
 def _handler(args) -> int:
+    from fmcw.atomicio import check_output_folder
     from fmcw.errors import FmcwError, ParameterError
     from fmcw.pointcloud import DEFAULT_POWER_FIELD
     from pose.checkpoint import load_checkpoint
@@ -242,6 +279,8 @@ def _handler(args) -> int:
 
     for origin in args.allow_origin:  # refused before the model and the source start
         check_origin(origin)
+    if args.record:
+        check_output_folder(args.record, overwrite=args.overwrite, option="--record")
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     model = load_checkpoint(args.model)
     if model.encoder is None or model.encoder.kind != "mmpose-image":
@@ -280,8 +319,11 @@ def _handler(args) -> int:
                                                 else f" (on {args.host}: reachable from other machines)"),
               file=sys.stderr, flush=True)
     stop = threading.Event()
+    previous = _stop_on_sigterm(stop, log)
     try:
         session.start()
+        log("live: running" + (f" for {args.duration_s:g} s" if args.duration_s else "")
+            + " (Ctrl-C or SIGTERM stops it and prints the summary)")
         try:
             session.run(args.duration_s, stop)
         except KeyboardInterrupt:
@@ -292,6 +334,8 @@ def _handler(args) -> int:
         finally:
             if server is not None:
                 server.stop()
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
     m = session.metrics()
     m["backend"] = name
     if table:

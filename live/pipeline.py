@@ -25,13 +25,14 @@ from fmcw.pointcloud import DEFAULT_POWER_FIELD
 from .associate import RADARS, Associator
 from .stages import Closed, DropOldestQueue, StageMeter
 
-__all__ = ["LiveSession", "Skeleton", "rd_map_u8", "cloud_xyzp"]
+__all__ = ["LiveSession", "Skeleton", "rd_image", "cloud_xyzp"]
 
 _STAGES = ("chain_r1", "chain_r2", "associate", "encode", "model", "e2e")
 
 
 class Skeleton(dict):
-    """One output: ``frame``, ``timestamp_s``, ``joints_m`` (25, 3), ``r1``/``r2`` (n, 4: x, y, z, power) world axes."""
+    """One output: ``frame``, ``timestamp_s``, ``joints_m`` (25, 3), ``r1``/``r2`` (n, 4: x, y, z, power) world axes,
+    and ``truth_m`` (25, 3), the simulator's true joints (None from other sources)."""
 
 
 def cloud_xyzp(cloud, power_field: str = DEFAULT_POWER_FIELD) -> np.ndarray:
@@ -40,16 +41,34 @@ def cloud_xyzp(cloud, power_field: str = DEFAULT_POWER_FIELD) -> np.ndarray:
     return np.stack([p["x_m"], p["y_m"], p["z_m"], p[power_field], p["velocity_mps"]], axis=-1).astype(np.float32)
 
 
-def rd_map_u8(detection, size: int = 64) -> np.ndarray:
-    """A range-Doppler detection matrix ``(n_range, n_doppler)`` as uint8 ``(<=size, <=size)``, zero Doppler centred."""
-    d = np.asarray(detection, np.float64)
-    d = np.fft.fftshift(d, axes=1)
+def rd_image(chain, size: int = 64) -> dict:
+    """The chain's last range-Doppler map for the page: uint8 grey levels and what they mean.
+
+    Returns ``{"u8": (<=size, <=size) uint8 (range rows, zero Doppler centred), "range_m": [lo, hi],
+    "velocity_mps": [lo, hi]`` (edges of the image), ``"db": [lo, hi]``} (mean channel power in dB that grey
+    levels 0 and 255 stand for, as :func:`fmcw.plotting.detection_db` gives it).
+    """
+    from fmcw.plotting import detection_db
+
+    s = chain.settings
+    db = detection_db(chain.detection_matrix(), s)
+    u8, (lo, hi), (fr, fd) = _pool_u8(db, size)
+    n_r, n_d = u8.shape[0] * fr, u8.shape[1] * fd
+    v0 = -(s.n_doppler // 2) * s.velocity_bin_mps
+    return {"u8": u8, "range_m": [0.0, n_r * s.range_bin_m], "velocity_mps": [v0, v0 + n_d * s.velocity_bin_mps],
+            "db": [lo, hi]}
+
+
+def _pool_u8(d, size):
+    """Max-pool ``d`` (fftshifted along Doppler) to at most ``size`` square, scaled 5th percentile..max to 0..255."""
+    d = np.fft.fftshift(np.asarray(d, np.float64), axes=1)
     fr = max(1, d.shape[0] // size)
     fd = max(1, d.shape[1] // size)
     d = d[: d.shape[0] // fr * fr, : d.shape[1] // fd * fd]
     d = d.reshape(d.shape[0] // fr, fr, d.shape[1] // fd, fd).max(axis=(1, 3))
-    lo, hi = np.percentile(d, 5), d.max()
-    return np.clip((d - lo) / max(hi - lo, 1e-12) * 255.0, 0, 255).astype(np.uint8)
+    lo, hi = float(np.percentile(d, 5)), float(d.max())
+    u8 = np.clip((d - lo) / max(hi - lo, 1e-12) * 255.0, 0, 255).astype(np.uint8)
+    return u8, (lo, max(hi, lo + 1e-12)), (fr, fd)
 
 
 class LiveSession:
@@ -98,7 +117,7 @@ class LiveSession:
         self.associator = Associator(tolerance_s)
         self.queues = {"in_R-1": DropOldestQueue(queue_frames, "in_R-1"),
                        "in_R-2": DropOldestQueue(queue_frames, "in_R-2"),
-                       "assoc": DropOldestQueue(2 * queue_frames, "assoc"),
+                       "assoc": DropOldestQueue(2 * queue_frames, "assoc", key=lambda item: item[0].radar),
                        "pose": DropOldestQueue(queue_frames, "pose")}
         self.meters = {s: StageMeter(s) for s in _STAGES}
         self.chains = {}
@@ -134,11 +153,13 @@ class LiveSession:
     def start(self) -> "LiveSession":
         self.warm_up()
         self._started = time.monotonic()
-        workers = [(self._radar_loop, r) for r in RADARS] + [(self._assoc_loop, None), (self._pose_loop, None)]
-        for fn, arg in workers:
+        # (the queue each stage reads, the stage), in the order frames flow
+        workers = [(f"in_{r}", self._radar_loop, r) for r in RADARS] + [("assoc", self._assoc_loop, None),
+                                                                         ("pose", self._pose_loop, None)]
+        for queue, fn, arg in workers:
             t = threading.Thread(target=self._guard, args=(fn, arg), name=f"live-{fn.__name__}-{arg}", daemon=True)
             t.start()
-            self._threads.append(t)
+            self._threads.append((queue, t))
         self.source.start(self._emit)
         return self
 
@@ -180,10 +201,16 @@ class LiveSession:
         try:
             self.source.stop()
         finally:
-            for q in self.queues.values():
-                q.close()
-            for t in self._threads:
-                t.join(5.0)
+            # stage by stage, in the order frames flow: each stage drains its queue into the next one before
+            # that one closes, so that no frame vanishes uncounted (see flow())
+            for stage in (("in_R-1", "in_R-2"), ("assoc",), ("pose",)):
+                for name in stage:
+                    self.queues[name].close()
+                for queue, t in self._threads:
+                    if queue in stage:
+                        t.join(5.0)
+            for name in self.queues:  # the stages never started
+                self.queues[name].close()
             self._threads = []
             self.associator.flush()
             if self.recorder is not None:
@@ -202,7 +229,7 @@ class LiveSession:
             if fr.adc is not None:
                 cloud = chain(fr.adc, frame=fr.frame, timestamp_s=fr.timestamp_s)
                 if radar == "R-1":
-                    self.rd_map = rd_map_u8(chain.detection_matrix())
+                    self.rd_map = rd_image(chain)
             else:
                 cloud = fr.cloud
                 if not self.source.world and len(cloud):
@@ -247,7 +274,7 @@ class LiveSession:
             self._out_times[self.frames_out % self._out_times.size] = time.monotonic()
             self.frames_out += 1
             sk = Skeleton(frame=int(f1.frame), timestamp_s=float(f1.timestamp_s), joints_m=joints,
-                          r1=p1[:, :4], r2=p2[:, :4])
+                          r1=p1[:, :4], r2=p2[:, :4], truth_m=f1.truth_m)
             chip = getattr(self.source, "chip_tracks", {}).get("R-1")
             a = self.tracker.step(c1).active if self.tracker is not None else None
             if a is None and chip is not None and int(f1.frame) in chip:  # the chip's own tracker (TI TLVs)
@@ -261,7 +288,7 @@ class LiveSession:
 
     # ------------------------------------------------------------------ metrics
     def fps(self) -> float:
-        """Skeletons per second over the last (up to 64) outputs."""
+        """Skeletons per second over the last (up to 64) outputs (``metrics()["mean_fps"]``: over the run)."""
         n = min(self.frames_out, self._out_times.size)
         if n < 2:
             return 0.0
@@ -269,12 +296,43 @@ class LiveSession:
         first = self._out_times[(self.frames_out - n) % self._out_times.size]
         return float((n - 1) / (last - first)) if last > first else 0.0
 
+    def flow(self) -> dict:
+        """Where every frame went, in counts that add up.
+
+        Per radar: ``frames_in`` (what the source delivered) = ``dropped_in``
+        (its input queue, the chain behind) + ``dropped_assoc`` (the
+        association queue) + ``paired`` + ``unmatched`` (no partner within
+        the tolerance) + ``pending`` (waiting for a partner) + ``in_stages``
+        (queued or being processed: 0 once the session stopped). And
+        ``pairs`` = ``dropped_pose`` (the pose queue, the network behind) +
+        ``skeletons`` + ``pose_in_stages``.
+        """
+        q = self.queues
+        pending = self.associator.pending()
+        radars = {}
+        for r in RADARS:
+            frames_in = int(q[f"in_{r}"].put_count)
+            dropped_in = int(q[f"in_{r}"].dropped)
+            dropped_assoc = int(q["assoc"].dropped_by.get(r, 0))
+            fates = dropped_in + dropped_assoc + self.associator.pairs + self.associator.unmatched[r] + pending[r]
+            radars[r] = {"frames_in": frames_in, "dropped_in": dropped_in, "dropped_assoc": dropped_assoc,
+                         "paired": int(self.associator.pairs), "unmatched": int(self.associator.unmatched[r]),
+                         "pending": int(pending[r]), "in_stages": frames_in - fates}
+        pairs = int(self.associator.pairs)
+        dropped_pose = int(q["pose"].dropped)
+        return {"radars": radars, "pairs": pairs, "dropped_pose": dropped_pose, "skeletons": int(self.frames_out),
+                "pose_in_stages": pairs - dropped_pose - int(self.frames_out)}
+
     def metrics(self) -> dict:
-        """JSON-ready: fps, skeletons, per-stage latency, queue drops, unmatched frames, source counters."""
+        """JSON-ready: fps, skeletons, per-stage latency, queue drops, unmatched frames, the :meth:`flow` of
+        the frames, source counters."""
+        elapsed = 0.0 if self._started is None else time.monotonic() - self._started
         return {
             "fps": self.fps(),
+            "mean_fps": self.frames_out / elapsed if elapsed > 0 else 0.0,
             "skeletons": int(self.frames_out),
-            "elapsed_s": 0.0 if self._started is None else time.monotonic() - self._started,
+            "elapsed_s": elapsed,
+            "flow": self.flow(),
             "stages": {k: m.summary() for k, m in self.meters.items()},
             "drops": {k: q.dropped for k, q in self.queues.items()},
             "pairs": self.associator.pairs,

@@ -71,6 +71,7 @@ class RadarFrame:
     adc: np.ndarray | None = None
     cloud: object = None
     arrival_s: float = 0.0
+    truth_m: np.ndarray | None = None  # the simulator's true joints (25, 3), world axes; None off the simulator
 
 
 def paper_mountings(position_m=(0.0, 0.0, 1.0)) -> dict:
@@ -261,6 +262,7 @@ class SimSource(Source):
 
         cfg = load_config(cfg)
         super().__init__(cfg)
+        self.joints_m = None
         if frames is None:
             frames, self.joints_m, sc = simulated_frames(cfg, scene, n_frames, seed, n_scatterers)
             self.mountings = {r.name: r.mounting for r in sc.radars}
@@ -279,8 +281,10 @@ class SimSource(Source):
             t = k * period
             if not pacer.wait(t):
                 return
+            truth = None if self.joints_m is None else self.joints_m[k % n]
             for radar, dt in (("R-1", 0.0), ("R-2", self.r2_offset_s)):
-                emit(RadarFrame(radar, k, t + dt, adc=self.frames[radar][k % n], arrival_s=time.perf_counter()))
+                emit(RadarFrame(radar, k, t + dt, adc=self.frames[radar][k % n], arrival_s=time.perf_counter(),
+                                truth_m=truth))
             self.stats["frames_sent"] = k = k + 1
 
 
@@ -548,12 +552,15 @@ class ReplaySource(Source):
       the R-2 one, or a pose recording holding ``r2_*`` arrays;
     - a ``.dat`` data-port recording (board axes), with ``r2_path`` the R-2 one.
 
-    ``loop`` replays from the start again at the end (the timestamps go on).
+    ``loop`` replays from the start again at the end (the timestamps go on). A ``cfg`` given for a
+    ``fmcw simulate`` folder that contradicts its captures' profile is refused unless
+    ``cfg_overrides_sidecar`` (:func:`fmcw.capture.find_capture_profile`).
     """
 
     kind = "replay"
 
-    def __init__(self, path, *, r2_path=None, cfg=None, speed=1.0, loop=False, mountings=None):
+    def __init__(self, path, *, r2_path=None, cfg=None, speed=1.0, loop=False, mountings=None,
+                 cfg_overrides_sidecar=False):
         from fmcw.config import RadarConfig, load_config
 
         p = Path(path)
@@ -574,8 +581,13 @@ class ReplaySource(Source):
             from fmcw.simulate.sidecar import read_sidecar
 
             side = read_sidecar(p / "scene.json")
-            self.cfg = (RadarConfig.from_text(side["config"]["text"], source=str(p / "scene.json"))
-                        if cfg is None else load_config(cfg))
+            self.cfg = RadarConfig.from_text(side["config"]["text"], source=str(p / "scene.json"))
+            if cfg is not None:  # refused where it contradicts the captures' own profile, unless on purpose
+                from fmcw.capture import find_capture_profile
+
+                first = sorted((p / "R-1").glob("adc_data*"))
+                self.cfg = find_capture_profile(first[0] if first else p / "R-1" / "adc_data.bin", cfg,
+                                                overrides_sidecar=cfg_overrides_sidecar).config
             self.mountings = self._sidecar_mountings(side)
             self.raw = True
             starts = _frame_starts(side, p / "scene.json")

@@ -20,7 +20,8 @@ The sidecar (``format`` :data:`SIDECAR_FORMAT`, ``version`` 1)::
 
 :func:`find_capture_profile` looks, in this order, for
 
-1. the profile given (``--cfg``);
+1. the profile given (``--cfg``), refused when the capture's own (2. or 3.)
+   is another profile, unless ``overrides_sidecar`` (``--cfg-overrides-sidecar``);
 2. the sidecar ``<first part>.json`` and the ``.cfg`` it names (refused when
    the ``.cfg`` is missing or was changed since: its SHA-256 is in the sidecar);
 3. the sidecars of earlier versions: ``record.json`` (``fmcw capture record``)
@@ -62,6 +63,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..constants import DATA_PORT_MAGIC_WORD
 from ..errors import CaptureError, ConfigError, FmcwError, ParameterError
 
 __all__ = [
@@ -550,7 +552,23 @@ def _missing_profile(first: Path, path: Path) -> CaptureError:
         f"give the profile it was recorded with: --cfg PROFILE.cfg")
 
 
-def find_capture_profile(capture_path, cfg=None, *, format=None) -> CaptureProfile:
+def _profile_words(cfg) -> str:
+    """A profile in a few words, enough to tell two apart: frame shape and chirp."""
+    return (f"{_frame_words(cfg)}, {cfg.bandwidth_hz / 1e9:.3g} GHz at {cfg.start_frequency_hz / 1e9:.4g} GHz, "
+            f"{cfg.frame_period_s * 1e3:.4g} ms frames")
+
+
+def _contradicting_profile(path: Path, what: str, given, found: CaptureProfile) -> CaptureError:
+    mine, theirs = _profile_words(given), _profile_words(found.config)
+    if mine == theirs:
+        mine, theirs = mine + ", and other settings", theirs
+    return CaptureError(
+        f"{path}: the profile given, {what} ({mine}), contradicts the capture's own, {found.source} ({theirs}); "
+        f"decoding it with another profile gives wrong numbers. Leave out --cfg to use its own, or add "
+        f"--cfg-overrides-sidecar to use the one given on purpose")
+
+
+def find_capture_profile(capture_path, cfg=None, *, format=None, overrides_sidecar=False) -> CaptureProfile:
     """The profile to decode a capture with, and where it came from.
 
     Parameters
@@ -558,17 +576,23 @@ def find_capture_profile(capture_path, cfg=None, *, format=None) -> CaptureProfi
     capture_path : path-like
         Any file of the capture (for split captures any part).
     cfg : path-like or RadarConfig, optional
-        The profile given by the user: it wins; a sidecar that disagrees is
-        reported in :attr:`CaptureProfile.notes`.
+        The profile given by the user. When the capture's own (its sidecar,
+        ``record.json`` or ``scene.json``) is another profile, it is refused,
+        unless ``overrides_sidecar``.
     format : str, optional
         Capture format (default: detected).
+    overrides_sidecar : bool
+        Use ``cfg`` even where the capture's own profile differs (the
+        commands' ``--cfg-overrides-sidecar``); the difference is reported
+        in :attr:`CaptureProfile.notes`.
 
     Raises
     ------
     CaptureError
         No profile given or found (the message names the sidecar that would
         hold it and ``--cfg``), a sidecar that names a missing or changed
-        profile, or a sidecar of another capture.
+        profile, a sidecar of another capture, or a ``cfg`` that contradicts
+        the capture's own profile (naming both).
     ConfigError
         A profile that does not parse.
     """
@@ -582,6 +606,7 @@ def find_capture_profile(capture_path, cfg=None, *, format=None) -> CaptureProfi
     finders = (_from_sidecar, _from_record_json, _from_scene_json)
     if given is not None:
         notes = []
+        what = f"--cfg {cfg}" if not isinstance(cfg, RadarConfig) else f"given ({given.source})"
         for find in finders:
             try:
                 found = find(first)
@@ -589,9 +614,11 @@ def find_capture_profile(capture_path, cfg=None, *, format=None) -> CaptureProfi
                 found = None
             if found is not None:
                 if found.config != given:
-                    notes.append(f"the profile given differs from the capture's own ({found.source})")
+                    if not overrides_sidecar:
+                        raise _contradicting_profile(path, what, given, found)
+                    notes.append(f"the profile given ({what}) differs from the capture's own ({found.source}); "
+                                 "used as asked (--cfg-overrides-sidecar)")
                 break
-        what = f"--cfg {cfg}" if not isinstance(cfg, RadarConfig) else f"given ({given.source})"
         return CaptureProfile(given, what, "given", notes=tuple(notes))
     for find in finders + (_from_registry,):
         found = find(first)
@@ -605,7 +632,9 @@ def check_capture_input(path) -> None:
     """Refuse, by content, files that are not DCA1000 captures.
 
     A TI chirp profile (``.cfg`` text), a JSON file (a sidecar), an NPZ
-    (point file) or NPY array, or any other text file. Raw ADC data
+    (point file) or NPY array, a recording of a TI demo's data port (its
+    packets' magic word in the first 4 KiB: ``fmcw board parse`` reads
+    those), or any other text file. Raw ADC data
     (little-endian int16) practically never reads as text over its first
     4 KiB. Missing files are left to the capture reader.
 
@@ -631,6 +660,11 @@ def check_capture_input(path) -> None:
                            "give the capture it came from)")
     if head.startswith(b"PK\x03\x04"):
         raise CaptureError(f"{p}: a zip/NPZ file (a point file?), not a DCA1000 capture")
+    at = head.find(DATA_PORT_MAGIC_WORD)
+    if at >= 0:
+        raise CaptureError(f"{p}: this is a data-port recording: use `fmcw board parse {p} -o POINTS.npz` (it "
+                           f"holds the TI demo's TLV packets, magic word {DATA_PORT_MAGIC_WORD.hex(' ')} at byte "
+                           f"{at}, not DCA1000 raw ADC data)")
     if not head or b"\x00" in head:
         return
     try:
@@ -695,13 +729,15 @@ def check_capture_size(cap, profile: CaptureProfile) -> None:
             f"{fb - got} bytes short of one frame; check that the profile is the one the capture was made with")
 
 
-def open_capture_with_profile(path, cfg=None, *, format=None, iq_order=None, device=None, port=None, check=True):
+def open_capture_with_profile(path, cfg=None, *, format=None, iq_order=None, device=None, port=None, check=True,
+                              overrides_sidecar=False):
     """Open a capture with its own profile, refusing what cannot be decoded right.
 
     :func:`check_capture_input`, :func:`find_capture_profile`,
     :func:`fmcw.capture.open_capture` with the profile's lane layout (unless
     ``iq_order``/``device`` override it), then :func:`check_capture_size`
-    (``check=False`` skips it).
+    (``check=False`` skips it). ``overrides_sidecar``: see
+    :func:`find_capture_profile`.
 
     Returns
     -------
@@ -712,7 +748,7 @@ def open_capture_with_profile(path, cfg=None, *, format=None, iq_order=None, dev
     from .packets import DATA_PORT
 
     check_capture_input(path)
-    prof = find_capture_profile(path, cfg, format=format)
+    prof = find_capture_profile(path, cfg, format=format, overrides_sidecar=overrides_sidecar)
     try:
         cap = open_capture(path, prof.config, format=format, iq_order=iq_order or prof.iq_order,
                            device=device or prof.device, port=DATA_PORT if port is None else port)

@@ -90,6 +90,7 @@ def _process(args) -> int:
     captures = find_captures(args.sources)
     with archive_lock(args.output):  # a second run into the same folder refuses (exit 2) instead of racing
         tasks, existing, failed = plan_archive(captures, args.output, settings, cfg=args.cfg,
+                                               cfg_overrides_sidecar=args.cfg_overrides_sidecar,
                                                frames_per_task=args.frames_per_task,
                                                warn=lambda m: print(f"fmcw: warning: {m}", file=sys.stderr))
         _refuse_if_none_usable(captures, failed)

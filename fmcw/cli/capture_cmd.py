@@ -15,7 +15,9 @@ Without ``--cfg`` the capture's own profile is used: the sidecar beside it
 (``fmcw simulate``, ``capture record`` and ``capture export`` write one), or
 the registry's for a registered file. With neither the command refuses (exit
 2) and names the profile it needs; it also refuses a capture whose size does
-not fit the profile (no complete frame, or not the size its sidecar records).
+not fit the profile (no complete frame, or not the size its sidecar records),
+a ``--cfg`` that contradicts its sidecar (unless ``--cfg-overrides-sidecar``)
+and a data-port recording (``fmcw board parse`` reads those).
 
 - ``fmcw capture compress FILE [--cfg CFG] -o OUT [--decompress]``: a
   lossless compressed capture (:mod:`fmcw.capture.compressed`) with its
@@ -32,7 +34,7 @@ import json
 import sys
 
 from ..errors import FmcwError, ParameterError
-from .options import CAPTURE_LIMITS, add_limit_options, progress_bar
+from .options import CAPTURE_LIMITS, add_cfg_override_option, add_limit_options, progress_bar
 
 __all__ = ["register", "parse_frames"]
 
@@ -44,6 +46,7 @@ _CFG_HELP = ("chirp profile (default: the capture's own, from its sidecar FILE.j
 def _common(p, cfg_help):
     p.add_argument("file", metavar="FILE", help="capture file (any part of a split capture)")
     p.add_argument("--cfg", help=cfg_help)
+    add_cfg_override_option(p)
     p.add_argument("--format", choices=_FORMATS, help="capture format (default: detected from the file)")
     p.add_argument("--device", help="chip family for the lane layout: xwr16xx (default), xwr18xx, xwr68xx, "
                                     "xwr64xx (2-lane) or xwr14xx, xwr12xx (4-lane)")
@@ -137,7 +140,7 @@ def _open(args):
         return open_capture(args.file, None, format=args.format, iq_order=args.iq_order, device=args.device,
                             port=args.port), None
     return open_capture_with_profile(args.file, args.cfg, format=args.format, iq_order=args.iq_order,
-                                     device=args.device, port=args.port)
+                                     device=args.device, port=args.port, overrides_sidecar=args.cfg_overrides_sidecar)
 
 
 def _warn_notes(prof) -> None:
@@ -166,7 +169,7 @@ def _npy_summary(args) -> dict:
 
     if args.flat:
         raise ParameterError(f"--flat: {args.file} is an exported array, not a capture stream")
-    prof = find_capture_profile(args.file, args.cfg, format="studio")
+    prof = find_capture_profile(args.file, args.cfg, format="studio", overrides_sidecar=args.cfg_overrides_sidecar)
     cfg = prof.config
     try:
         with open(args.file, "rb") as f:
