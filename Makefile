@@ -46,7 +46,7 @@ demo: $(STAMP)
 	$(FMCW) pose train --data sim --parts train --epochs 5 --seed 0 -o $(DEMO)/mmpose_sim.pt
 	$(FMCW) pose predict $(DEMO)/mmpose_sim.pt $(DEMO)/r1_points.npz --r2 $(DEMO)/r2_points.npz \
 		--truth $(DEMO)/sim/skeleton.npz --figure $(DEMO)/sim_skeletons.png -o $(DEMO)/sim_skeletons.npz
-	$(FMCW) simulate --scene crowd --people 2 --frames 40 --seed 2 --scatterers 300 -o $(DEMO)/crowd
+	$(FMCW) simulate --scene crowd --people 2 --frames 40 --seed 2 --scatterers 300 -o $(DEMO)/crowd --overwrite
 	$(FMCW) process $(DEMO)/crowd/R-1/adc_data.bin --position-m 0,0,1 --no-peak-grouping -o $(DEMO)/crowd_r1.npz
 	$(FMCW) process $(DEMO)/crowd/R-2/adc_data.bin --position-m 0,0,1 --roll-deg -90 --no-peak-grouping \
 		-o $(DEMO)/crowd_r2.npz
