@@ -189,7 +189,7 @@ def write_capture_profile(capture_path, cfg, *, capture_format, files=None, stre
     cfg : RadarConfig
         The profile it was made with (its :meth:`to_text` is stored).
     capture_format : str
-        ``"studio"``, ``"cli"``, ``"packets"``, ``"pcap"`` or ``"npy"``.
+        ``"studio"``, ``"cli"``, ``"packets"``, ``"pcap"``, ``"npy"`` or ``"compressed"``.
     files : sequence of path-like, optional
         All files of the capture (stored by name; default the first).
     stream_bytes : int, optional
@@ -253,7 +253,7 @@ def write_capture_profile(capture_path, cfg, *, capture_format, files=None, stre
 
 # ----------------------------------------------------------------- reading
 #: Formats a sidecar may name (``capture.format``).
-_CAPTURE_FORMATS = ("studio", "cli", "packets", "pcap", "npy")
+_CAPTURE_FORMATS = ("studio", "cli", "packets", "pcap", "npy", "compressed")
 #: Most file names one sidecar may list (a split capture of 1 GiB parts at the size limit of any disk).
 _MAX_SIDECAR_FILES = 4096
 _SHA256 = re.compile(r"[0-9a-f]{64}")
