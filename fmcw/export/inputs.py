@@ -7,8 +7,14 @@ Every input is recognised by its content:
   raw ``R-1/adc_data.bin`` run through the chain), its mountings, and its
   skeletons (``skeletons_*.npz``);
 - an NPZ with ``joints_m``: skeletons (``fmcw pose predict``: ``joints_m``
-  ``(n, 25, 3)``, ``frame_index``, ``timestamp_s``), or with ``joints`` and
-  ``frame_start_s``: the ground truth of ``fmcw simulate`` (``skeleton.npz``);
+  ``(n, 25, 3)``, ``frame_index``, ``timestamp_s``; with ``track_id``, the
+  per-person skeletons of ``pose predict --tracks``, one row per frame and
+  track), or with ``joints`` and ``frame_start_s``: the ground truth of
+  ``fmcw simulate`` (``skeleton.npz``);
+- an NPZ with ``track_offsets`` or ``track_id``: a TRACKS.npz of ``fmcw
+  track`` (:func:`fmcw.tracking.load_tracks`), its tracks in world axes;
+  its clouds' profile must be that of a radar given (when the radars' are
+  known);
 - an NPZ with point fields: a point file (``fmcw process``, ``board stream``,
   ``board parse``; :func:`fmcw.pointcloud.load_npz`), its mounting from its
   provenance record;
@@ -32,7 +38,8 @@ import numpy as np
 
 from ..errors import CaptureError, ParameterError
 
-__all__ = ["RadarInput", "SkeletonInput", "read_inputs", "check_names", "LIVE_FORMAT"]
+__all__ = ["RadarInput", "SkeletonInput", "TracksInput", "read_inputs", "check_names", "tracked_radar",
+           "LIVE_FORMAT"]
 
 #: ``format`` of the ``live.json`` of a ``fmcw live --record`` folder.
 LIVE_FORMAT = "fmcw-live-recording"
@@ -55,6 +62,8 @@ class RadarInput:
     rd_maps : list of numpy.ndarray or None
         float32 ``(n_range, n_doppler)`` detection matrix (log2 power) of each frame, for captures.
     range_m_per_bin, velocity_mps_per_bin : float or None
+    profile_text : str or None
+        The chirp profile's ``.cfg`` text (as a provenance record holds it), where known.
     """
 
     name: str
@@ -64,6 +73,7 @@ class RadarInput:
     rd_maps: list | None = None
     range_m_per_bin: float | None = None
     velocity_mps_per_bin: float | None = None
+    profile_text: str | None = None
 
     @property
     def times_s(self) -> np.ndarray:
@@ -72,13 +82,39 @@ class RadarInput:
 
 @dataclass
 class SkeletonInput:
-    """Skeletons ``joints_m`` ``(n, 25, 3)`` float32 at ``times_s`` (in the world, or the radar's, axes)."""
+    """Skeletons ``joints_m`` ``(n, 25, 3)`` float32 at ``times_s`` (in the world, or the radar's, axes).
+
+    ``track_id`` (int64 per row, or None): the person of each row, for the per-person skeletons of
+    ``fmcw pose predict --tracks`` (several rows per frame, one per track).
+    """
 
     name: str
     source: str
     joints_m: np.ndarray
     times_s: np.ndarray
     frame_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    track_id: np.ndarray | None = None
+
+
+@dataclass
+class TracksInput:
+    """The tracks of a TRACKS.npz (``fmcw track``): one :class:`fmcw.tracking.TrackFrame` per frame, world axes."""
+
+    name: str
+    source: str
+    frames: list
+    provenance: dict
+
+    @property
+    def times_s(self) -> np.ndarray:
+        return np.array([f.timestamp_s for f in self.frames], np.float64)
+
+    @property
+    def profile(self) -> dict:
+        """``{"source", "text"}`` of the clouds the tracks were made from (empty where unknown)."""
+        points = self.provenance.get("points") if isinstance(self.provenance, dict) else None
+        prof = points.get("profile") if isinstance(points, dict) else None
+        return prof if isinstance(prof, dict) else {}
 
 
 def _mounting(doc):
@@ -116,7 +152,10 @@ def _points_file(path: Path, name=None) -> RadarInput:
     mounting = _mounting(mount)
     if mounting is not None and isinstance(mount, dict) and mount.get("axes") == "world":
         clouds = _to_board(clouds, mounting)
-    return RadarInput(name or path.stem, str(path), clouds, mounting)
+    prof = prov.get("profile") if isinstance(prov, dict) else None
+    text = prof.get("text") if isinstance(prof, dict) else None
+    return RadarInput(name or path.stem, str(path), clouds, mounting,
+                      profile_text=text if isinstance(text, str) else None)
 
 
 def _skeleton_arrays(npz, path: Path, name=None) -> SkeletonInput:
@@ -127,7 +166,18 @@ def _skeleton_arrays(npz, path: Path, name=None) -> SkeletonInput:
             or index.shape != times.shape:
         raise CaptureError(f"{path}: joints_m {joints.shape}, timestamp_s {times.shape}, frame_index {index.shape}: "
                            "a skeleton file has joints_m (n, 25, 3) and n time stamps")
-    return SkeletonInput(name or path.stem, str(path), joints, times, index)
+    track_id = None
+    if "track_id" in npz:  # pose predict --tracks: one row per frame and track
+        raw = npz.read("track_id")
+        if raw.shape != times.shape or raw.dtype.kind not in "iu":
+            raise CaptureError(f"{path}: track_id has shape {raw.shape} dtype {raw.dtype}: a per-person skeleton "
+                               f"file has one integer track id per row ({times.size})")
+        track_id = raw.astype(np.int64)
+        pairs = np.unique(np.stack([index, track_id], axis=1), axis=0)
+        if len(pairs) != len(index):
+            raise CaptureError(f"{path}: a frame holds two skeletons of one track id: not a per-person skeleton "
+                               "file of fmcw pose predict --tracks")
+    return SkeletonInput(name or path.stem, str(path), joints, times, index, track_id)
 
 
 def _npz(path: Path):
@@ -145,14 +195,16 @@ def _npz(path: Path):
                                    "skeleton file has joints (n, 25, 3) and n frame times")
             return SkeletonInput("truth", str(path), joints, times, np.arange(times.size))
         is_points = "x_m" in npz and "frame_offsets" in npz
-        names = sorted(n for n in ("track_id", "tracks", "track_ids") if n in npz)
+        is_tracks = "track_offsets" in npz or "track_id" in npz
     if is_points:
         return _points_file(path)
-    if names:
-        raise CaptureError(f"{path}: a tracks file ({names[0]}): fmcw export does not read tracks yet "
-                           "(their layout is not in this toolkit version)")
-    raise CaptureError(f"{path}: an NPZ that is neither a point file (x_m, frame_offsets) nor a skeleton file "
-                       "(joints_m, timestamp_s)")
+    if is_tracks:
+        from ..tracking import load_tracks
+
+        got = load_tracks(path)
+        return TracksInput(path.stem, str(path), got.frames, got.provenance)
+    raise CaptureError(f"{path}: an NPZ that is neither a point file (x_m, frame_offsets), a skeleton file "
+                       "(joints_m, timestamp_s) nor a track file (track_offsets)")
 
 
 def _chain_clouds(cap, cfg, times_s, name, source, mounting=None) -> RadarInput:
@@ -165,7 +217,7 @@ def _chain_clouds(cap, cfg, times_s, name, source, mounting=None) -> RadarInput:
         maps.append(chain.detection_matrix().astype(np.float32))
     s = chain.settings
     return RadarInput(name, source, clouds, mounting, maps, cfg.range_resolution_m * cfg.n_samples / s.n_range,
-                      2 * cfg.max_velocity_mps / s.n_doppler)
+                      2 * cfg.max_velocity_mps / s.n_doppler, profile_text=cfg.to_text(header=False))
 
 
 def _capture(path: Path, cfg=None) -> RadarInput:
@@ -271,7 +323,36 @@ def read_inputs(paths, *, cfg=None) -> list:
             b = max(spans, key=lambda s: s[0])
             raise CaptureError(f"{b[2]}: its frames ({b[0]:.3f} to {b[1]:.3f} s) do not overlap those of {a[2]} "
                                f"({a[0]:.3f} to {a[1]:.3f} s): not one recording's time line")
+    for it in items:
+        if isinstance(it, TracksInput):
+            tracked_radar(it, [r for r in items if isinstance(r, RadarInput)])
     return items
+
+
+def tracked_radar(tracks: TracksInput, radars) -> int | None:
+    """Position in ``radars`` of the radar whose clouds ``tracks`` were made from (None: no radar given).
+
+    The first radar whose profile is the one the track file records; the
+    first radar when no profile is known on either side.
+
+    Raises
+    ------
+    ParameterError
+        The track file's profile is known and differs from every radar's
+        known profile (tracks of another recording or chirp profile).
+    """
+    if not radars:
+        return None
+    made = tracks.profile.get("text")
+    known = [k for k, r in enumerate(radars) if r.profile_text]
+    if not isinstance(made, str) or not made or not known:
+        return 0
+    for k in known:
+        if radars[k].profile_text == made:
+            return k
+    r = radars[known[0]]
+    raise ParameterError(f"{tracks.source} was made from clouds of another chirp profile "
+                         f"({tracks.profile.get('source')}) than {r.source}; track the same points")
 
 
 def check_names(items) -> None:

@@ -12,8 +12,22 @@ No ROS installation is needed: the messages are serialised with the
   nanosecond (TI's driver truncates it to whole seconds; this does not);
 - ``/tf_static``: ``tf2_msgs/msg/TFMessage``, the mountings (``world`` to each
   radar's frame), latched (transient-local QoS);
-- ``[PREFIX]/skeleton``: ``visualization_msgs/msg/MarkerArray``, per frame a
-  SPHERE_LIST of the 25 joints and a LINE_LIST of the 24 bones.
+- ``/skeleton``: ``visualization_msgs/msg/MarkerArray``, per frame a
+  SPHERE_LIST of the 25 joints and a LINE_LIST of the 24 bones (marker ids
+  0 and 1, namespace ``skeleton``); for the per-person skeletons of ``pose
+  predict --tracks``, one MarkerArray per frame with one namespace per track
+  (``skeleton_<id>``, the joints in the track's colour), and DELETE markers
+  (ids 0 and 1) for the namespaces of tracks whose skeleton was there in the
+  frame before and is gone;
+- ``[PREFIX]/fmcw/tracks``: ``visualization_msgs/msg/MarkerArray``, one
+  message per frame of a TRACKS.npz (every frame, also those without a
+  track): per active track a CYLINDER (namespace ``tracks``) at the track's
+  position and a TEXT_VIEW_FACING label ``track <id>`` above it (namespace
+  ``track_labels``), both with the track id as marker id, in the track's
+  colour (:func:`fmcw.export.people.track_color`), and DELETE markers of both
+  namespaces for tracks drawn in the frame before that have ended; in the
+  ``world`` frame, under the prefix of the radar that was tracked
+  (:func:`fmcw.export.inputs.tracked_radar`).
 
 With one radar there is no prefix; with several, each radar's topics sit
 under its own namespace (``--topic-prefix``, default ``/r1``, ``/r2`` for
@@ -29,12 +43,19 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FmcwError, ParameterError
-from .inputs import RadarInput, SkeletonInput
+from .inputs import RadarInput, SkeletonInput, TracksInput, tracked_radar
+from .people import active_frames, ended_ids, skeleton_frames, track_color, track_label
 
-__all__ = ["POINTCLOUD_TOPIC", "POINT_FIELDS", "write_ros2", "default_prefixes", "frame_id_of", "stamp_ns"]
+__all__ = ["POINTCLOUD_TOPIC", "TRACKS_TOPIC", "POINT_FIELDS", "write_ros2", "default_prefixes", "frame_id_of",
+           "stamp_ns"]
 
 #: The point cloud topic of TI's ROS driver.
 POINTCLOUD_TOPIC = "/ti_mmwave/radar_scan_pcl"
+#: The tracks of a TRACKS.npz (under the tracked radar's prefix).
+TRACKS_TOPIC = "/fmcw/tracks"
+#: Size of a track's cylinder (diameter, height) in metres, and of its label's letters.
+TRACK_CYLINDER_M = (0.5, 1.8)
+TRACK_LABEL_HEIGHT_M = 0.25
 #: (name, byte offset) of the float32 fields of a point, as TI's driver writes them.
 POINT_FIELDS = (("x", 0), ("y", 4), ("z", 8), ("intensity", 12), ("velocity", 16))
 #: rosbag2 metadata version: 8, the older of the two rosbags writes (ROS 2 Iron; Jazzy reads 8 and 9).
@@ -138,33 +159,70 @@ class _Messages:
                                                                transform=tf))
         return t["tf2_msgs/msg/TFMessage"](transforms=out)
 
-    def skeleton(self, joints, ns, frame_id):
+    def marker(self, ns, frame_id, space, mid, kind=0, *, action=None, position=(0.0, 0.0, 0.0), points=(),
+               scale=(1.0, 1.0, 1.0), rgba=(1.0, 1.0, 1.0, 1.0), text=""):
+        """A ``visualization_msgs/msg/Marker`` (namespace ``space``, id ``mid``) stamped ``ns``; lifetime forever."""
+        t = self.t
+        marker = t["visualization_msgs/msg/Marker"]
+        point = t["geometry_msgs/msg/Point"]
+        pose = t["geometry_msgs/msg/Pose"](position=point(x=float(position[0]), y=float(position[1]),
+                                                          z=float(position[2])),
+                                           orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+        return marker(header=self.header(ns, frame_id), ns=space, id=int(mid), type=int(kind),
+                      action=marker.ADD if action is None else int(action), pose=pose,
+                      scale=t["geometry_msgs/msg/Vector3"](x=float(scale[0]), y=float(scale[1]), z=float(scale[2])),
+                      color=t["std_msgs/msg/ColorRGBA"](r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]),
+                                                        a=float(rgba[3])),
+                      lifetime=t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0), frame_locked=False,
+                      points=list(points), colors=[], texture_resource="",
+                      texture=t["sensor_msgs/msg/CompressedImage"](header=self.header(ns, frame_id), format="",
+                                                                   data=np.zeros(0, np.uint8)),
+                      uv_coordinates=[], text=str(text), mesh_resource="",
+                      mesh_file=t["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+                      mesh_use_embedded_materials=False)
+
+    def skeleton_markers(self, joints, ns, frame_id, space="skeleton", rgb=(0.2, 0.8, 0.2)) -> list:
+        """Joints (SPHERE_LIST, id 0) and bones (LINE_LIST, id 1) of one skeleton."""
         from ..skeleton import BONES
 
-        t = self.t
-        point = t["geometry_msgs/msg/Point"]
-        pose = t["geometry_msgs/msg/Pose"](position=point(x=0.0, y=0.0, z=0.0),
-                                           orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
-        color = t["std_msgs/msg/ColorRGBA"]
-        zero = t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
+        marker = self.t["visualization_msgs/msg/Marker"]
+        point = self.t["geometry_msgs/msg/Point"]
         pts = [point(x=float(x), y=float(y), z=float(z)) for x, y, z in joints]
         bones = [pts[i] for a, b in BONES for i in (a, b)]
-        marker = t["visualization_msgs/msg/Marker"]
+        return [self.marker(ns, frame_id, space, 0, marker.SPHERE_LIST, points=pts, scale=(0.05,) * 3,
+                            rgba=(*rgb, 1.0)),
+                self.marker(ns, frame_id, space, 1, marker.LINE_LIST, points=bones, scale=(0.02,) * 3,
+                            rgba=(0.9, 0.9, 0.9, 1.0))]
 
-        def make(mid, kind, points, scale, rgba):
-            return marker(header=self.header(ns, frame_id), ns="skeleton", id=mid, type=kind, action=marker.ADD,
-                          pose=pose, scale=t["geometry_msgs/msg/Vector3"](x=scale, y=scale, z=scale),
-                          color=color(r=rgba[0], g=rgba[1], b=rgba[2], a=1.0), lifetime=zero, frame_locked=False,
-                          points=points, colors=[], texture_resource="",
-                          texture=t["sensor_msgs/msg/CompressedImage"](header=self.header(ns, frame_id), format="",
-                                                                       data=np.zeros(0, np.uint8)),
-                          uv_coordinates=[], text="", mesh_resource="",
-                          mesh_file=t["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
-                          mesh_use_embedded_materials=False)
+    def skeleton(self, joints, ns, frame_id):
+        return self.t["visualization_msgs/msg/MarkerArray"](markers=self.skeleton_markers(joints, ns, frame_id))
 
-        return t["visualization_msgs/msg/MarkerArray"](markers=[
-            make(0, marker.SPHERE_LIST, pts, 0.05, (0.2, 0.8, 0.2)),
-            make(1, marker.LINE_LIST, bones, 0.02, (0.9, 0.9, 0.9))])
+    def people(self, ids, joints, ended, ns, frame_id):
+        """One frame of per-person skeletons: namespace ``skeleton_<id>`` per track, DELETE for ended ones."""
+        marker = self.t["visualization_msgs/msg/Marker"]
+        out = [self.marker(ns, frame_id, f"skeleton_{tid}", mid, action=marker.DELETE)
+               for tid in ended for mid in (0, 1)]
+        for tid, j in zip(ids, joints):
+            rgb = tuple(c / 255 for c in track_color(tid))
+            out += self.skeleton_markers(j, ns, frame_id, f"skeleton_{int(tid)}", rgb)
+        return self.t["visualization_msgs/msg/MarkerArray"](markers=out)
+
+    def tracks(self, rows, ended, ns, frame_id):
+        """One frame of tracks: a cylinder and a label per active track, DELETE for ended ones."""
+        marker = self.t["visualization_msgs/msg/Marker"]
+        out = [self.marker(ns, frame_id, space, tid, action=marker.DELETE)
+               for tid in ended for space in ("tracks", "track_labels")]
+        d, h = TRACK_CYLINDER_M
+        for r in rows:
+            tid = int(r["id"])
+            rgba = (*(c / 255 for c in track_color(tid)), 1.0)
+            xyz = (float(r["x_m"]), float(r["y_m"]), float(r["z_m"]))
+            out.append(self.marker(ns, frame_id, "tracks", tid, marker.CYLINDER, position=xyz, scale=(d, d, h),
+                                   rgba=(*rgba[:3], 0.6), text=track_label(tid)))
+            out.append(self.marker(ns, frame_id, "track_labels", tid, marker.TEXT_VIEW_FACING,
+                                   position=(xyz[0], xyz[1], xyz[2] + h / 2 + TRACK_LABEL_HEIGHT_M),
+                                   scale=(TRACK_LABEL_HEIGHT_M,) * 3, rgba=rgba, text=track_label(tid)))
+        return self.t["visualization_msgs/msg/MarkerArray"](markers=out)
 
 
 def write_ros2(items, out, *, prefixes=None, start_ns=0, skeleton_frame=WORLD_FRAME) -> dict:
@@ -184,6 +242,7 @@ def write_ros2(items, out, *, prefixes=None, start_ns=0, skeleton_frame=WORLD_FR
 
     radars = [i for i in items if isinstance(i, RadarInput)]
     skeletons = [i for i in items if isinstance(i, SkeletonInput)]
+    tracks = [i for i in items if isinstance(i, TracksInput)]
     prefixes = default_prefixes(radars) if prefixes is None else [p.rstrip("/") for p in prefixes]
     if len(prefixes) != max(1, len(radars)) or (len(radars) > 1 and len(set(prefixes)) != len(prefixes)):
         raise ParameterError(f"--topic-prefix given {len(prefixes)} time(s) ({', '.join(prefixes) or 'none'}) for "
@@ -223,11 +282,35 @@ def write_ros2(items, out, *, prefixes=None, start_ns=0, skeleton_frame=WORLD_FR
             for k, s in enumerate(skeletons):
                 topic = "/skeleton" if len(skeletons) == 1 else f"/skeleton{k}"
                 conn = w.add_connection(topic, "visualization_msgs/msg/MarkerArray", typestore=m.store)
-                for joints, t in zip(s.joints_m, s.times_s):
+                if s.track_id is None:
+                    for joints, t in zip(s.joints_m, s.times_s):
+                        ns = stamp_ns(t, start_ns)
+                        msg = m.skeleton(joints, ns, skeleton_frame)
+                        w.write(conn, ns, ser(msg, msg.__msgtype__))
+                    counts[topic] = len(s.times_s)
+                    continue
+                before = []
+                frames = skeleton_frames(s)
+                for t, ids, joints in frames:
                     ns = stamp_ns(t, start_ns)
-                    msg = m.skeleton(joints, ns, skeleton_frame)
+                    msg = m.people(ids, joints, ended_ids(before, ids), ns, skeleton_frame)
                     w.write(conn, ns, ser(msg, msg.__msgtype__))
-                counts[topic] = len(s.times_s)
+                    before = ids
+                counts[topic] = len(frames)
+            for k, tr in enumerate(tracks):
+                which = tracked_radar(tr, radars)
+                topic = prefixes[0 if which is None else which] + TRACKS_TOPIC
+                if topic in counts:  # a second track file of the same radar
+                    topic = f"{topic}{k}"
+                conn = w.add_connection(topic, "visualization_msgs/msg/MarkerArray", typestore=m.store)
+                before = []
+                frames = active_frames(tr)
+                for t, rows in frames:
+                    ns = stamp_ns(t, start_ns)
+                    msg = m.tracks(rows, ended_ids(before, rows["id"]), ns, WORLD_FRAME)
+                    w.write(conn, ns, ser(msg, msg.__msgtype__))
+                    before = rows["id"]
+                counts[topic] = len(frames)
         os.replace(tmp, out)
     finally:
         shutil.rmtree(holder, ignore_errors=True)

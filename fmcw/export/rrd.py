@@ -11,7 +11,16 @@ Entities (timeline ``time``, the frames' times; Rerun's viewer opens the file):
   matrix, log2 power, range down, Doppler across with zero velocity in the
   middle) as an image, when the input is a capture or a raw recording;
 - ``world/skeleton/joints`` and ``world/skeleton/bones``: ``Points3D`` and
-  ``LineStrips3D`` (one strip per bone).
+  ``LineStrips3D`` (one strip per bone);
+- ``world/tracks``: the active tracks of each frame of a TRACKS.npz as
+  ``Boxes3D`` (centred on the track, 0.5 x 0.5 x 1.8 m) with the label
+  ``track <id>`` and the track id as class id; an ``AnnotationContext`` on
+  ``world`` (static) gives every id its colour and label
+  (:func:`fmcw.export.people.track_color`), so a track keeps its colour, and
+  a frame without tracks logs an empty batch;
+- ``world/people/<id>/joints`` and ``.../bones``: the per-person skeletons of
+  ``pose predict --tracks``, one entity path per track, in the track's
+  colour; a track whose skeleton is gone is cleared (``Clear``, recursive).
 """
 
 from __future__ import annotations
@@ -23,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FmcwError, ParameterError
-from .inputs import RadarInput, SkeletonInput
+from .inputs import RadarInput, SkeletonInput, TracksInput
+from .people import active_frames, ended_ids, skeleton_frames, track_color, track_label
 
 __all__ = ["write_rerun", "velocity_colors", "RerunSink"]
 
@@ -98,16 +108,65 @@ def write_rerun(items, out, *, start_ns=0, velocity_scale_mps=2.0, application_i
             counts[f"{base}/points"] = len(r.clouds)
             if r.rd_maps is not None:
                 counts[f"{r.name}/range_doppler"] = len(r.rd_maps)
+        ids = set()
+        for s in (i for i in items if isinstance(i, SkeletonInput) and i.track_id is not None):
+            ids.update(int(v) for v in s.track_id)
+        for tr in (i for i in items if isinstance(i, TracksInput)):
+            ids.update(int(v) for _, rows in active_frames(tr) for v in rows["id"])
+        if ids:
+            rec.log("world", rr.AnnotationContext([rr.AnnotationInfo(id=i, label=track_label(i), color=track_color(i))
+                                                   for i in sorted(ids)]), static=True)
+        n_people = 0
         for k, s in enumerate(i for i in items if isinstance(i, SkeletonInput)):
+            if s.track_id is not None:
+                counts.update(_log_people(rec, rr, at, s, "world/people" + ("" if n_people == 0 else str(n_people))))
+                n_people += 1
+                continue
             base = "world/skeleton" + ("" if k == 0 else str(k))
             for joints, t in zip(s.joints_m, s.times_s):
                 at(t)
                 rec.log(f"{base}/joints", rr.Points3D(joints, radii=0.04, colors=(60, 200, 60)))
                 rec.log(f"{base}/bones", rr.LineStrips3D([joints[[a, b]] for a, b in BONES], colors=(230, 230, 230)))
             counts[f"{base}/joints"] = counts[f"{base}/bones"] = len(s.times_s)
+        for k, tr in enumerate(i for i in items if isinstance(i, TracksInput)):
+            path = "world/tracks" + ("" if k == 0 else str(k))
+            frames = active_frames(tr)
+            for t, rows in frames:
+                at(t)
+                rec.log(path, _track_boxes(rr, rows))
+            counts[path] = len(frames)
         rec.flush()
         rec.disconnect()
     return {"entities": counts}
+
+
+def _track_boxes(rr, rows):
+    """The active tracks of one frame as boxes, labelled, with their ids as class ids (an empty batch: none)."""
+    n = len(rows)
+    centers = np.stack([rows["x_m"], rows["y_m"], rows["z_m"]], axis=1).astype(np.float32) if n else \
+        np.zeros((0, 3), np.float32)
+    half = np.tile(np.array([0.25, 0.25, 0.9], np.float32), (n, 1))
+    return rr.Boxes3D(centers=centers, half_sizes=half, labels=[track_label(i) for i in rows["id"]],
+                      class_ids=np.asarray(rows["id"], np.uint16))
+
+
+def _log_people(rec, rr, at, s, base) -> dict:
+    """Per-person skeletons, ``base/<id>/joints`` and ``base/<id>/bones``; a track gone is cleared."""
+    from ..skeleton import BONES
+
+    counts = {}
+    before = []
+    for t, ids, joints in skeleton_frames(s):
+        at(t)
+        for tid in ended_ids(before, ids):
+            rec.log(f"{base}/{tid}", rr.Clear(recursive=True))
+        for tid, j in zip(ids, joints):
+            color = track_color(tid)
+            rec.log(f"{base}/{tid}/joints", rr.Points3D(j, radii=0.04, colors=color))
+            rec.log(f"{base}/{tid}/bones", rr.LineStrips3D([j[[a, b]] for a, b in BONES], colors=color))
+            counts[f"{base}/{tid}"] = counts.get(f"{base}/{tid}", 0) + 1  # frames with this person's skeleton
+        before = ids
+    return counts
 
 
 class RerunSink:

@@ -158,7 +158,7 @@ def test_bad_input_exits_2_with_one_line(sim, tmp_path, capsys, case):
         tracks = tmp_path / "tracks.npz"
         np.savez(tracks, track_id=np.zeros(3, np.int64), x_m=np.zeros(3, np.float32))
         args = [str(tracks)]
-        want = "tracks"
+        want = "not a track file"
     else:
         cfg = tmp_path / "x.cfg"
         cfg.write_text("sensorStop\nflushCfg\n")
