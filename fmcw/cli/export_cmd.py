@@ -1,10 +1,12 @@
 """``fmcw export INPUT... --format ros2|rerun -o OUT``: recordings other tools read.
 
 INPUT: point files (``fmcw process``, ``board stream``, ``board parse``),
-skeleton files (``fmcw pose predict``), ``fmcw live --record`` folders and
-captures, all on one time line (:mod:`fmcw.export`). ``ros2``: a rosbag2
-folder (MCAP) with ``/ti_mmwave/radar_scan_pcl`` point clouds, ``/tf_static``
-mountings and ``/skeleton`` markers; ``rerun``: a ``.rrd`` recording.
+skeleton files (``fmcw pose predict``, also per person with ``--tracks``),
+track files (``fmcw track``'s TRACKS.npz), ``fmcw live --record`` folders
+and captures, all on one time line (:mod:`fmcw.export`). ``ros2``: a
+rosbag2 folder (MCAP) with ``/ti_mmwave/radar_scan_pcl`` point clouds,
+``/tf_static`` mountings, ``/skeleton`` markers and ``/fmcw/tracks``
+markers; ``rerun``: a ``.rrd`` recording.
 """
 
 from __future__ import annotations
@@ -18,19 +20,26 @@ def register(sub) -> None:
     from ..export import FORMATS
 
     p = sub.add_parser(
-        "export", help="points, skeletons, live recordings or captures -> a ROS 2 bag or a Rerun recording",
+        "export", help="points, tracks, skeletons, live recordings or captures -> a ROS 2 bag or a Rerun recording",
         description="Write the inputs, on one time line, as a rosbag2 folder with MCAP storage (--format ros2: "
                     "sensor_msgs/PointCloud2 on /ti_mmwave/radar_scan_pcl with float32 x, y, z, intensity = SNR dB, "
                     "velocity; the mountings on /tf_static; skeletons as visualization_msgs/MarkerArray on "
-                    "/skeleton) or as a Rerun .rrd (--format rerun: points coloured by velocity, range-Doppler "
-                    "maps of captures, skeletons as line strips). Inputs are known by their content: point NPZ, "
-                    "skeleton NPZ, a live --record folder, or a capture (run through the chain).")
-    p.add_argument("inputs", nargs="+", metavar="INPUT", help="point/skeleton NPZ, live --record folder or capture")
+                    "/skeleton, per-person skeletons of pose predict --tracks with one namespace per track id; tracks "
+                    "of a TRACKS.npz as MarkerArray on /fmcw/tracks under the tracked radar's --topic-prefix: a "
+                    "cylinder and a 'track <id>' label per active track, the id as marker id, DELETE markers for "
+                    "tracks that ended) or as a Rerun .rrd (--format rerun: points coloured by velocity, "
+                    "range-Doppler maps of captures, skeletons as line strips, one entity path per track for "
+                    "per-person skeletons, tracks as labelled boxes whose class id is the track id, so a track "
+                    "keeps its colour). Inputs are known by their content: point NPZ, skeleton NPZ, TRACKS.npz "
+                    "(fmcw track; its clouds' profile must be a given radar's), a live --record folder, or a "
+                    "capture (run through the chain).")
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="point/skeleton/TRACKS NPZ, live --record folder or capture")
     p.add_argument("--format", required=True, choices=FORMATS, help="ros2 (a rosbag2 folder) or rerun (.rrd)")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="the bag folder (new) or the .rrd file")
     p.add_argument("--topic-prefix", action="append", metavar="PREFIX",
                    help="ros2: a topic namespace per radar, in the order of the inputs (repeat for each; default "
-                        "none for one radar, /r1 and /r2 for R-1 and R-2)")
+                        "none for one radar, /r1 and /r2 for R-1 and R-2); tracks go under their radar's")
     p.add_argument("--start-utc", metavar="ISO", help="UTC time of t = 0 on the time line (default: the epoch, so "
                                                       "stamps are the frames' own times)")
     p.add_argument("--cfg", help="chirp profile of capture inputs (default: each capture's own)")

@@ -255,6 +255,53 @@ def test_tracks_of_another_profile_exit_2_with_one_line(crowd, tmp_path, capsys)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "another chirp profile" in err[0] and "other.cfg" in err[0], err
     assert not out.exists()
-    # the same tracks with their own profile export
-    assert main(["export", str(crowd["points"]), str(crowd["tracks"]), "--format", "ros2", "-o", str(out),
-                 "--quiet"]) == 0
+    # the same tracks with their own profile export, under the prefix of the radar tracked (the first of two
+    # with that profile)
+    import shutil
+
+    second = tmp_path / "second.npz"
+    shutil.copy(crowd["points"], second)
+    assert main(["export", str(crowd["points"]), str(second), str(crowd["tracks"]), "--format", "ros2", "-o",
+                 str(out), "--topic-prefix", "/a", "--topic-prefix", "/b", "--quiet"]) == 0
+    assert set(_read_bag(out)) == {"/tf_static", "/a/ti_mmwave/radar_scan_pcl", "/b/ti_mmwave/radar_scan_pcl",
+                                   "/a/fmcw/tracks"}
+
+
+def _people_file(path, rows):
+    """A per-person skeleton file in the layout of ``pose predict --tracks``: rows ``(frame, track id)``."""
+    from fmcw.skeleton import JOINT_NAMES
+
+    rows = np.asarray(rows, np.int64).reshape(-1, 2)
+    joints = np.stack([np.full((25, 3), 0.1 * f, np.float32) + np.float32(i) for f, i in rows]) if len(rows) else \
+        np.zeros((0, 25, 3), np.float32)
+    np.savez(path, joints_m=joints, track_id=rows[:, 1].astype(np.int32), frame_index=rows[:, 0],
+             timestamp_s=0.05 * rows[:, 0], joint_names=np.array(JOINT_NAMES))
+    return joints
+
+
+def test_a_skeleton_whose_track_ended_is_deleted_and_cleared(tmp_path):
+    rows = [(0, 3), (0, 5), (1, 3), (1, 5), (2, 3), (2, 5), (3, 5), (4, 5), (4, 6)]
+    joints = _people_file(tmp_path / "people.npz", rows)
+    bag = tmp_path / "bag"
+    assert main(["export", str(tmp_path / "people.npz"), "--format", "ros2", "-o", str(bag), "--quiet"]) == 0
+    msgs = _read_bag(bag)["/skeleton"]
+    assert [sorted({x.ns for x in m.markers if x.action == DELETE}) for _, m, _ in msgs] == \
+        [[], [], [], ["skeleton_3"], []]
+    assert [sorted({x.ns for x in m.markers if x.action != DELETE}) for _, m, _ in msgs][3:] == \
+        [["skeleton_5"], ["skeleton_5", "skeleton_6"]]
+    last = [x for x in msgs[4][1].markers if x.ns == "skeleton_6" and x.id == 0][0]
+    np.testing.assert_array_equal(np.array([[p.x, p.y, p.z] for p in last.points], np.float32), joints[-1])
+    pytest.importorskip("rerun", reason="the rerun extra (rerun-sdk) is not installed")
+    out = tmp_path / "people.rrd"
+    assert main(["export", str(tmp_path / "people.npz"), "--format", "rerun", "-o", str(out), "--quiet"]) == 0
+    got = _rrd_rows(out)
+    (t, clear), = got["/world/people/3"]
+    assert t == round(0.15 * 1e9) and clear["Clear:is_recursive"] == [True]  # frame 3: track 3 is gone
+    assert [len(got[f"/world/people/{i}/joints"]) for i in (3, 5, 6)] == [3, 5, 1]
+
+
+def test_a_skeleton_file_with_two_rows_of_one_track_in_a_frame_exits_2(tmp_path, capsys):
+    _people_file(tmp_path / "people.npz", [(0, 3), (0, 3)])
+    assert main(["export", str(tmp_path / "people.npz"), "--format", "ros2", "-o", str(tmp_path / "bag")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "two skeletons of one track id" in err[0], err
