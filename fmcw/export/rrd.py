@@ -177,12 +177,16 @@ class RerunSink:
     interface of :class:`live.record.Recorder`: :meth:`frame` with each
     incoming frame (``radar``, ``timestamp_s``, ``cloud`` or raw ``adc``),
     :meth:`skeleton` with each output (``timestamp_s``, ``joints_m``,
-    ``r1``/``r2`` point rows in world axes), :meth:`close`. The entities are
+    ``r1``/``r2`` point rows in world axes, and ``tracks``, ``[[id, x_m,
+    y_m, z_m], ...]``, with ``fmcw live --tracks``), :meth:`close`. The entities are
     those of :func:`write_rerun`: clouds of point sources coloured by velocity
     (under their radar's mounting, or in world axes when the source gives
     them so), and skeletons as joints and bone strips; for raw sources the
     points the model saw (``r1``, ``r2``, world axes) are logged with the
-    skeleton, one colour per radar.
+    skeleton, one colour per radar; the tracks of an output as on
+    ``world/tracks`` (labelled boxes, the id as class id, the annotation
+    context on ``world`` extended with each new id, so a track keeps its
+    colour).
 
     Parameters
     ----------
@@ -217,6 +221,7 @@ class RerunSink:
             self.rec.save(self.target)
         self._closed = False
         self.dropped = 0
+        self._track_ids = set()
         import queue
 
         self._queue = queue.Queue(maxsize=int(queue_items))
@@ -256,7 +261,7 @@ class RerunSink:
 
     def skeleton(self, sk) -> None:
         """Called from the pose thread: logged by the sink's own thread."""
-        self._put(("skeleton", {k: sk.get(k) for k in ("timestamp_s", "joints_m", "r1", "r2")}))
+        self._put(("skeleton", {k: sk.get(k) for k in ("timestamp_s", "joints_m", "r1", "r2", "tracks")}))
 
     def _log_frame(self, item) -> None:
         radar, t_s, cloud = item
@@ -280,6 +285,16 @@ class RerunSink:
             if pts is not None and not self.world:  # raw sources: the points the model saw, world axes
                 self.rec.log(f"world/model_input/{key}", rr.Points3D(np.asarray(pts)[:, :3], radii=0.02,
                                                                        colors=color))
+        if sk.get("tracks") is not None:
+            rows = np.array([tuple(t[:4]) for t in sk["tracks"]],
+                            np.dtype([("id", "i4"), ("x_m", "f4"), ("y_m", "f4"), ("z_m", "f4")]))
+            new = set(rows["id"].tolist()) - self._track_ids
+            if new:
+                self._track_ids |= new
+                self.rec.log("world", rr.AnnotationContext([rr.AnnotationInfo(id=i, label=track_label(i),
+                                                                              color=track_color(i))
+                                                            for i in sorted(self._track_ids)]), static=True)
+            self.rec.log("world/tracks", _track_boxes(rr, rows))
 
     def close(self, metrics=None) -> None:
         """Log what is queued, then close the recording."""

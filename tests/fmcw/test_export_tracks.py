@@ -305,3 +305,25 @@ def test_a_skeleton_file_with_two_rows_of_one_track_in_a_frame_exits_2(tmp_path,
     assert main(["export", str(tmp_path / "people.npz"), "--format", "ros2", "-o", str(tmp_path / "bag")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "two skeletons of one track id" in err[0], err
+
+
+def test_the_live_rerun_sink_logs_tracks_with_their_colours(tmp_path):
+    pytest.importorskip("rerun", reason="the rerun extra (rerun-sdk) is not installed")
+    from fmcw.export.people import track_color
+    from fmcw.export.rrd import RerunSink
+
+    out = tmp_path / "live.rrd"
+    sink = RerunSink(str(out))
+    joints = np.zeros((25, 3), np.float32)
+    outputs = [[[3, 1.0, 2.0, 1.0]], [[3, 1.1, 2.0, 1.0], [8, -1.0, 3.0, 1.0]], []]
+    for k, tracks in enumerate(outputs):
+        sink.skeleton({"timestamp_s": 0.05 * k, "joints_m": joints, "tracks": tracks})
+    sink.close()
+    rows = _rrd_rows(out)
+    got = rows["/world/tracks"]
+    assert [r.get("Boxes3D:class_ids") or [] for _, r in got] == [[3], [3, 8], []]
+    assert [t for t, _ in got] == [round(0.05 * k * 1e9) for k in range(3)]
+    np.testing.assert_allclose(got[1][1]["Boxes3D:centers"], [[1.1, 2.0, 1.0], [-1.0, 3.0, 1.0]], atol=1e-6)
+    info = {e["class_id"]: e["class_description"]["info"]["color"]
+            for e in rows["/world"][-1][1]["AnnotationContext:context"][0]}
+    assert info == {3: _rgba(track_color(3)), 8: _rgba(track_color(8))}
