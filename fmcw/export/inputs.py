@@ -14,7 +14,8 @@ Every input is recognised by its content:
 - an NPZ with ``track_offsets`` or ``track_id``: a TRACKS.npz of ``fmcw
   track`` (:func:`fmcw.tracking.load_tracks`), its tracks in world axes;
   its clouds' profile must be that of a radar given (when the radars' are
-  known);
+  known), and a radar without a mounting of its own (a capture) takes the
+  one the track file records for its clouds;
 - an NPZ with point fields: a point file (``fmcw process``, ``board stream``,
   ``board parse``; :func:`fmcw.pointcloud.load_npz`), its mounting from its
   provenance record;
@@ -110,10 +111,15 @@ class TracksInput:
         return np.array([f.timestamp_s for f in self.frames], np.float64)
 
     @property
+    def points_provenance(self) -> dict:
+        """The provenance of the clouds the tracks were made from (empty where unknown)."""
+        points = self.provenance.get("points") if isinstance(self.provenance, dict) else None
+        return points if isinstance(points, dict) else {}
+
+    @property
     def profile(self) -> dict:
         """``{"source", "text"}`` of the clouds the tracks were made from (empty where unknown)."""
-        points = self.provenance.get("points") if isinstance(self.provenance, dict) else None
-        prof = points.get("profile") if isinstance(points, dict) else None
+        prof = self.points_provenance.get("profile")
         return prof if isinstance(prof, dict) else {}
 
 
@@ -323,9 +329,15 @@ def read_inputs(paths, *, cfg=None) -> list:
             b = max(spans, key=lambda s: s[0])
             raise CaptureError(f"{b[2]}: its frames ({b[0]:.3f} to {b[1]:.3f} s) do not overlap those of {a[2]} "
                                f"({a[0]:.3f} to {a[1]:.3f} s): not one recording's time line")
+    radars = [r for r in items if isinstance(r, RadarInput)]
     for it in items:
         if isinstance(it, TracksInput):
-            tracked_radar(it, [r for r in items if isinstance(r, RadarInput)])
+            k = tracked_radar(it, radars)
+            if k is not None and radars[k].mounting is None and radars[k].profile_text == it.profile.get("text"):
+                # a capture knows no mounting; the tracks of its clouds record the one they were made with
+                mount = it.points_provenance.get("mounting")
+                if isinstance(mount, dict) and mount.get("axes") == "world":
+                    radars[k].mounting = _mounting(mount)
     return items
 
 

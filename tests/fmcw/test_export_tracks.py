@@ -83,14 +83,14 @@ def _active(frame):
     return frame.tracks[frame.tracks["state"] == STATE_ACTIVE]
 
 
-def _check_track_messages(msgs, frames):
+def _check_track_messages(msgs, frames, start_ns=START_NS):
     """Every frame's message against the track file: stamps, ids, positions, labels, deletions, colours."""
     assert len(msgs) == len(frames)
     colours = {}
     before = set()
     for (t, m, kind), f in zip(msgs, frames):
         assert kind == "visualization_msgs/msg/MarkerArray"
-        ns = START_NS + round(f.timestamp_s * 1e9)
+        ns = start_ns + round(f.timestamp_s * 1e9)
         assert t == ns and all(_stamp(x) == ns for x in m.markers)
         act = _active(f)
         now = set(act["id"].tolist())
@@ -327,3 +327,20 @@ def test_the_live_rerun_sink_logs_tracks_with_their_colours(tmp_path):
     info = {e["class_id"]: e["class_description"]["info"]["color"]
             for e in rows["/world"][-1][1]["AnnotationContext:context"][0]}
     assert info == {3: _rgba(track_color(3)), 8: _rgba(track_color(8))}
+
+
+def test_a_capture_takes_the_mounting_its_tracks_were_made_with(crowd, tmp_path):
+    cap, tracks = crowd["sim"] / "R-1" / "adc_data.bin", tmp_path / "t.npz"
+    assert main(["track", str(cap), "--position-m", "0,0,1", "-o", str(tracks), "--quiet"]) == 0
+    bag = tmp_path / "bag"
+    assert main(["export", str(cap), str(tracks), "--format", "ros2", "-o", str(bag), "--quiet"]) == 0
+    msgs = _read_bag(bag)
+    (_, tf, _), = msgs["/tf_static"]
+    (x,) = tf.transforms
+    assert x.child_frame_id == "ti_mmwave"
+    assert (x.transform.translation.x, x.transform.translation.y, x.transform.translation.z) == (0.0, 0.0, 1.0)
+    _check_track_messages(msgs["/fmcw/tracks"], load_tracks(tracks).frames, start_ns=0)
+    # without the tracks the capture has no mounting: the radar is the world frame
+    assert main(["export", str(cap), "--format", "ros2", "-o", str(tmp_path / "alone"), "--quiet"]) == 0
+    (_, tf, _), = _read_bag(tmp_path / "alone")["/tf_static"]
+    assert tf.transforms[0].transform.translation.z == 0.0
