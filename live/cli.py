@@ -85,6 +85,8 @@ def register(sub) -> None:
     p.add_argument("--scene", default="arms", help="sim/emulated-dca1000: the simulated scene (default arms)")
     p.add_argument("--loop-frames", type=int, default=40, help="sim: distinct simulated frames, cycled")
     p.add_argument("--scatterers", type=int, default=200, help="sim: body scatterers")
+    p.add_argument("--people", type=int, default=1, metavar="N",
+                   help="sim/emulated-dca1000: people in the scene (--scene crowd: walking, stopping, crossing)")
     p.add_argument("--seed", type=int, default=0)
     for r in ("r1", "r2"):
         p.add_argument(f"--{r}-cli-port", default=None, help=f"board: {r.upper()}'s CLI port")
@@ -95,7 +97,8 @@ def register(sub) -> None:
     p.add_argument("--r2-udp-port", type=int, default=4099)
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
     p.add_argument("--tracks", action="store_true", help="track the people in R-1's clouds (fmcw.tracking) and "
-                                                         "draw each track with its id")
+                                                         "draw each track with its id and its own skeleton "
+                                                         "(a single-frame model)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_handler)
 
@@ -119,7 +122,8 @@ def make_source(args):
 
     from . import sources as S
 
-    sim = dict(scene=args.scene, n_frames=args.loop_frames, seed=args.seed, n_scatterers=args.scatterers)
+    sim = dict(scene=args.scene, n_frames=args.loop_frames, seed=args.seed, n_scatterers=args.scatterers,
+               n_people=args.people)
     if args.replay is not None:
         return S.ReplaySource(args.replay, r2_path=args.replay_r2, cfg=args.cfg, speed=args.speed, loop=args.loop,
                               cfg_overrides_sidecar=args.cfg_overrides_sidecar)
@@ -207,6 +211,9 @@ def _message(session, sk, every_metrics):
            "joints": sk["joints_m"].round(3).tolist()}
     if "tracks" in sk:
         msg["tracks"] = [[t[0]] + [round(v, 3) for v in t[1:]] for t in sk["tracks"]]
+    if "people" in sk:  # --tracks: one skeleton per track, drawn in the track's colour instead of the whole cloud's
+        msg["people"] = [[int(tid), np.asarray(j, float).round(3).tolist()] for tid, j in sk["people"]]
+        del msg["joints"]
     truth = sk.get("truth_m")
     if truth is not None and bool(np.isfinite(truth).all()):  # the simulator's true joints (none: nobody there)
         msg["truth"] = np.asarray(truth, float).round(3).tolist()
@@ -285,6 +292,10 @@ def _handler(args) -> int:
     model = load_checkpoint(args.model)
     if model.encoder is None or model.encoder.kind != "mmpose-image":
         raise ParameterError(f"--model {args.model}: fmcw live needs a two-radar mm-Pose image model")
+    if args.tracks:  # each person's skeleton from their own frames: no rolling window shared by the people
+        from pose.people import check_single_frame_model
+
+        check_single_frame_model(model, f"--model {args.model}")
     name, predict, table = pick_backend(args, model)
     if table:
         log("backends (batch 1, one thread): " + ", ".join(

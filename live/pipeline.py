@@ -96,8 +96,11 @@ class LiveSession:
         Gets every incoming frame and every skeleton.
     tracker : fmcw.tracking.GroupTracker, optional
         Tracks the people in R-1's world-axes clouds; each output then has ``tracks``
-        (``[[id, x_m, y_m, z_m], ...]`` of the active tracks). Without one, a replayed
-        people-tracking demo's recording gives the chip's own tracks there.
+        (``[[id, x_m, y_m, z_m], ...]`` of the active tracks), ``people`` (``[[id, joints_m
+        (25, 3)], ...]``: each active track's skeleton from its own points, :mod:`live.people`;
+        needs a single-frame model) and ``n_ambiguous`` (R-2 points between two tracks at one
+        depth). Without one, a replayed people-tracking demo's recording gives the chip's own
+        tracks there (and no ``people``).
     """
 
     def __init__(self, source, model, predict, *, tolerance_s: float = 0.025, queue_frames: int = 4,
@@ -276,7 +279,12 @@ class LiveSession:
             sk = Skeleton(frame=int(f1.frame), timestamp_s=float(f1.timestamp_s), joints_m=joints,
                           r1=p1[:, :4], r2=p2[:, :4], truth_m=f1.truth_m)
             chip = getattr(self.source, "chip_tracks", {}).get("R-1")
-            a = self.tracker.step(c1).active if self.tracker is not None else None
+            tf = self.tracker.step(c1) if self.tracker is not None else None
+            a = tf.active if tf is not None else None
+            if tf is not None:  # one skeleton per track, from its own points (live.people)
+                from .people import track_skeletons
+
+                sk["people"], sk["n_ambiguous"] = track_skeletons(enc, self.predict, tf, p1, p2)
             if a is None and chip is not None and int(f1.frame) in chip:  # the chip's own tracker (TI TLVs)
                 a = chip[int(f1.frame)].active
             if a is not None:

@@ -10,6 +10,8 @@ Layout::
                           and frames.npz (frame_index, timestamp_s of each frame);
                           point sources: points_00000.npz, ... (fmcw.pointcloud.save_npz, 200 frames each)
       skeletons_00000.npz ... joints_m (n, 25, 3) float32, frame_index, timestamp_s (as fmcw pose predict)
+      people_00000.npz ...    with --tracks: one skeleton per (frame, active track), joints_m, track_id (int32),
+                              frame_index, timestamp_s (as fmcw pose predict --tracks)
 
 Chunks are written as they fill, so memory stays bounded; :meth:`Recorder.close`
 writes the partial last chunks and the final ``live.json``. ``fmcw live
@@ -56,6 +58,8 @@ class Recorder:
         self._layout = None
         self._sk = []
         self._sk_chunk = 0
+        self._people = []  # (frame, timestamp_s, track_id, joints) of --tracks
+        self._people_chunk = 0
         for r in ("R-1", "R-2"):
             (self.dir / r).mkdir(exist_ok=True)
         if source.cfg is not None:
@@ -106,6 +110,22 @@ class Recorder:
             self._sk.append((sk["frame"], sk["timestamp_s"], sk["joints_m"]))
             if len(self._sk) >= self.chunk:
                 self._flush_skeletons()
+            self._people.extend((sk["frame"], sk["timestamp_s"], tid, j) for tid, j in sk.get("people", ()))
+            if len(self._people) >= self.chunk:
+                self._flush_people()
+
+    def _flush_people(self):
+        from pose.skeleton import JOINT_NAMES
+
+        if self._people:
+            np.savez_compressed(self.dir / f"people_{self._people_chunk:05d}.npz",
+                                joints_m=np.stack([s[3] for s in self._people]).astype(np.float32),
+                                track_id=np.array([s[2] for s in self._people], np.int32),
+                                frame_index=np.array([s[0] for s in self._people], np.int64),
+                                timestamp_s=np.array([s[1] for s in self._people], np.float64),
+                                joint_names=np.array(JOINT_NAMES))
+            self._people_chunk += 1
+            self._people = []
 
     def _flush_skeletons(self):
         from pose.skeleton import JOINT_NAMES
@@ -132,6 +152,7 @@ class Recorder:
             for r in ("R-1", "R-2"):
                 self._flush_points(r)
             self._flush_skeletons()
+            self._flush_people()
             self._write_header(metrics or {})
 
 

@@ -228,13 +228,16 @@ class Pair(Source):
 
 
 def simulated_frames(cfg, scene: str = "arms", n_frames: int = 40, seed: int = 0, n_scatterers: int = 200,
-                     clutter: bool = False):
-    """ADC frames of both paper radars and the skeletons: ``({"R-1": (n, ...), "R-2": ...}, joints (n, 25, 3), scene)``."""
+                     clutter: bool = False, n_people: int = 1):
+    """ADC frames of both paper radars and the skeletons: ``({"R-1": (n, ...), "R-2": ...}, joints (n, 25, 3), scene)``.
+
+    ``n_people``: people of the scene (:func:`fmcw.simulate.make_scene`; ``"crowd"``: walking, stopping,
+    crossing); ``joints`` are the first person's."""
     from fmcw.simulate import SceneSimulator, make_scene
 
     if int(n_frames) < 1:
         raise ParameterError(f"loop frames = {n_frames!r} is outside the allowed range [1, inf)")
-    sc = make_scene(scene, seed, clutter=clutter, n_scatterers=int(n_scatterers))
+    sc = make_scene(scene, seed, clutter=clutter, n_scatterers=int(n_scatterers), n_people=int(n_people))
     sim = SceneSimulator(sc, cfg, mode="fast", seed=seed)
     frames = {r.name: [] for r in sc.radars}
     joints = []
@@ -257,14 +260,14 @@ class SimSource(Source):
     kind = "sim"
 
     def __init__(self, cfg, *, scene="arms", n_frames=40, seed=0, n_scatterers=200, speed=1.0,
-                 r2_offset_s=0.002, duration_frames=None, frames=None):
+                 r2_offset_s=0.002, duration_frames=None, frames=None, n_people=1):
         from fmcw.config import load_config
 
         cfg = load_config(cfg)
         super().__init__(cfg)
         self.joints_m = None
         if frames is None:
-            frames, self.joints_m, sc = simulated_frames(cfg, scene, n_frames, seed, n_scatterers)
+            frames, self.joints_m, sc = simulated_frames(cfg, scene, n_frames, seed, n_scatterers, n_people=n_people)
             self.mountings = {r.name: r.mounting for r in sc.radars}
         self.frames = frames
         self.speed = float(speed)

@@ -25,10 +25,63 @@ import sys
 
 import numpy as np
 
-__all__ = ["split_by_track", "predict_people", "match_tracks_to_people"]
+__all__ = ["track_points", "check_single_frame_model", "split_by_track", "predict_people", "match_tracks_to_people"]
+
+#: R-2 points whose two nearest tracks in depth are closer together than this are ambiguous (m).
+AMBIGUITY_M = 0.3
 
 
-def split_by_track(clouds, clouds_r2, frame_index, track_file, *, source="POINTS", ambiguity_m: float = 0.3):
+def track_points(r1, point_track, tracks, r2=None, *, ambiguity_m: float = AMBIGUITY_M):
+    """One frame's points split by person: what ``pose predict --tracks`` and ``live --tracks`` both encode.
+
+    Parameters
+    ----------
+    r1 : (n, 5) float array
+        R-1's points, columns :data:`pose.data.CLOUD_COLUMNS` (x, y, z, power, velocity; world axes).
+    point_track : (n,) int
+        The track id the tracker gave each R-1 point (its gate), or 253/254/255.
+    tracks : numpy.ndarray
+        Structured :data:`fmcw.tracking.TRACK_DTYPE`, the tracks of the frame; only the active ones get points.
+    r2 : (m, 5) float array, optional
+        R-2's points in world axes: given to the active tracks by depth
+        (:func:`fmcw.tracking.assign_by_depth`).
+
+    Returns
+    -------
+    people : list of (track_id, r1_points, r2_points or None)
+        One entry per active track, in the order of ``tracks``.
+    n_ambiguous : int
+        R-2 points whose two nearest tracks lie within ``ambiguity_m`` of each other in depth.
+    """
+    from fmcw.tracking import STATE_ACTIVE, assign_by_depth
+
+    point_track = np.asarray(point_track)
+    if point_track.shape[0] != r1.shape[0]:
+        from .errors import ParameterError
+
+        raise ParameterError(f"{point_track.shape[0]} track ids for {r1.shape[0]} R-1 points")
+    active = tracks[tracks["state"] == STATE_ACTIVE]
+    r2_ids, n_amb = None, 0
+    if r2 is not None:
+        r2_ids, n_amb = assign_by_depth({"y_m": r2[:, 1]}, active, ambiguity_m=ambiguity_m)
+    people = []
+    for row in active:
+        tid = int(row["id"])
+        people.append((tid, r1[point_track == tid], None if r2 is None else r2[r2_ids == tid]))
+    return people, n_amb
+
+
+def check_single_frame_model(model, what: str) -> None:
+    """Refuse a temporal model where each person's frames are predicted alone (one window per stream)."""
+    from .errors import ParameterError
+
+    if model.window > 1 or model.kind == "temporal":
+        raise ParameterError(f"{what} is a temporal model; one skeleton per track predicts each person's frames "
+                             "alone (use a single-frame model)")
+
+
+def split_by_track(clouds, clouds_r2, frame_index, track_file, *, source="POINTS",
+                   ambiguity_m: float = AMBIGUITY_M):
     """Per (frame, active track): that person's R-1 (and R-2) points.
 
     Parameters
@@ -48,8 +101,6 @@ def split_by_track(clouds, clouds_r2, frame_index, track_file, *, source="POINTS
         ``track_id`` (int32), ``frame`` (position in ``clouds``), ``frame_index`` (int64), and
         ``n_ambiguous`` (R-2 points between two tracks at one depth).
     """
-    from fmcw.tracking import STATE_ACTIVE, assign_by_depth
-
     from .data.dataset import Clouds
     from .errors import ParameterError
 
@@ -64,17 +115,13 @@ def split_by_track(clouds, clouds_r2, frame_index, track_file, *, source="POINTS
         if tf.point_track.size != pts.shape[0]:
             raise ParameterError(f"frame {f_idx}: the track file gives {tf.point_track.size} points a track, "
                                  f"{source} has {pts.shape[0]}; the tracks were made from other clouds")
-        active = tf.tracks[tf.tracks["state"] == STATE_ACTIVE]
-        r2_ids = None
-        if clouds_r2 is not None:
-            r2 = clouds_r2.frame(k)
-            r2_ids, amb = assign_by_depth({"y_m": r2[:, 1]}, active, ambiguity_m=ambiguity_m)
-            n_amb += amb
-        for row in active:
-            tid = int(row["id"])
-            parts.append(pts[tf.point_track == tid])
-            if r2_ids is not None:
-                parts_r2.append(r2[r2_ids == tid])
+        people, amb = track_points(pts, tf.point_track, tf.tracks, None if clouds_r2 is None else clouds_r2.frame(k),
+                                   ambiguity_m=ambiguity_m)
+        n_amb += amb
+        for tid, mine, mine_r2 in people:
+            parts.append(mine)
+            if mine_r2 is not None:
+                parts_r2.append(mine_r2)
             ids.append(tid)
             pos.append(k)
     pos = np.asarray(pos, np.int64)
@@ -126,9 +173,7 @@ def predict_people(args, model, clouds, clouds_r2, index, stamps, prov) -> int:
     if model.encoder is None:
         joints = model.baseline(n)
     else:
-        if model.window > 1 or model.kind == "temporal":
-            raise ParameterError(f"{args.model} is a temporal model; --tracks predicts each person's frames "
-                                 "alone (use a single-frame model)")
+        check_single_frame_model(model, str(args.model))
         model.check_radars(person_r2 is not None)
         joints = np.zeros((n, 25, 3), np.float32)
         for start in range(0, n, 4096):

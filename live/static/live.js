@@ -82,15 +82,26 @@ function drawSkeleton(v, joints, i, j, colour, width) {
   for (const q of joints) c.fillRect(v.px(q[i]) - 2, v.py(q[j]) - 2, 4, 4);
 }
 
+// a track's colour, the same for its ring, its id and its skeleton (by id: stable while the track lives)
+const TRACK_COLOURS = ["#ffff00", "#ff4fd8", "#00e5ff", "#ff7043", "#b388ff", "#76ff03", "#ffd180", "#18ffff"];
+function trackColour(id) { return TRACK_COLOURS[id % TRACK_COLOURS.length]; }
+
 // tracks: [[id, x, y, z], ...] of fmcw live --tracks, a ring and the id at each person
 function drawTracks(v, tracks, i, j) {
   if (!tracks) return;
-  const c = v.ctx; c.strokeStyle = "#ffff00"; c.fillStyle = "#ffff00"; c.lineWidth = 2;
+  const c = v.ctx; c.lineWidth = 2;
   for (const t of tracks) {
     const h = v.px(t[1 + i]), w = v.py(t[1 + j]);
+    c.strokeStyle = trackColour(t[0]); c.fillStyle = trackColour(t[0]);
     c.beginPath(); c.arc(h, w, 0.3 * v.s, 0, 2 * Math.PI); c.stroke();
     c.fillText(`#${t[0]}`, h + 0.3 * v.s + 3, w - 3);
   }
+}
+
+// people: [[id, joints], ...] of fmcw live --tracks, each track's own skeleton in its colour
+function drawPeople(v, people, i, j) {
+  if (!people) return;
+  for (const [id, joints] of people) drawSkeleton(v, joints, i, j, trackColour(id), 3);
 }
 
 // nice tick values over [lo, hi]: about n of them, at 1, 2 or 5 times a power of ten
@@ -205,7 +216,7 @@ function draw() {
     drawPoints(v, msg.r1, i, j, COLORS.r1); drawPoints(v, msg.r2, i, j, COLORS.r2);
     if (msg.truth) drawSkeleton(v, msg.truth, i, j, COLORS.truth, 2);
     if (msg.joints) drawSkeleton(v, msg.joints, i, j, COLORS.skeleton, 4);
-    drawTracks(v, msg.tracks, i, j);
+    drawPeople(v, msg.people, i, j); drawTracks(v, msg.tracks, i, j);
     v.ctx.restore();
   }
   document.getElementById("truth").style.display = msg.truth ? "inline" : "none";

@@ -1,0 +1,42 @@
+"""``fmcw live --tracks``: one skeleton per track, from that person's points alone.
+
+Each active track of a frame gets the R-1 points the tracker's gate gave it
+and the R-2 points nearest it in depth, split by
+:func:`pose.people.track_points`, the function ``fmcw pose predict
+--tracks`` splits a point file's frames with; each person's points are
+encoded and predicted alone by the session's backend (batch 1, as the rest
+of the live loop). Where two people stand at one depth R-2 cannot tell them
+apart (see :mod:`pose.people`); such points are counted in
+``n_ambiguous``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["track_skeletons"]
+
+
+def track_skeletons(encoder, predict, track_frame, r1, r2):
+    """``([[track_id, joints (25, 3) float32], ...], n_ambiguous)`` of one frame's active tracks.
+
+    Parameters
+    ----------
+    encoder : pose.encode.ImageEncoder
+        The model's encoder.
+    predict : callable
+        A backend of :mod:`live.inference` (float32 ``(1, ...)`` -> ``(1, 25, 3)``), single-frame.
+    track_frame : fmcw.tracking.TrackFrame
+        What the tracker made of R-1's cloud ``r1`` (its ``point_track`` in ``r1``'s order).
+    r1, r2 : (n, 5) float32
+        R-1's and R-2's points, :data:`pose.data.CLOUD_COLUMNS`, world axes.
+    """
+    from pose.data import Clouds
+    from pose.people import track_points
+
+    people, n_amb = track_points(r1, track_frame.point_track, track_frame.tracks, r2)
+    out = []
+    for tid, mine, mine_r2 in people:
+        x = encoder.encode_clouds(Clouds.from_list([mine]), Clouds.from_list([mine_r2]))
+        out.append([tid, np.asarray(predict(x), np.float32).reshape(-1, 25, 3)[0]])
+    return out, n_amb
