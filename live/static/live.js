@@ -99,6 +99,7 @@ function drawTracks(v, tracks, i, j) {
 }
 
 // people: [[id, joints], ...] of fmcw live --tracks, each track's own skeleton in its colour
+window.trackColour = trackColour;   // for tests: which colour a track's ring and skeleton are drawn in
 function drawPeople(v, people, i, j) {
   if (!people) return;
   for (const [id, joints] of people) drawSkeleton(v, joints, i, j, trackColour(id), 3);

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
+import time
+
 import numpy as np
 import pytest
 
@@ -124,3 +128,71 @@ def test_live_tracks_refuses_a_temporal_model_with_one_line(temporal_path, capsy
     code = main(["live", "--model", str(temporal_path), "--tracks", "--no-web", "--duration-s", "1"])
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("fmcw: error:")]
     assert code == 2 and len(err) == 1 and "temporal model" in err[0]
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+DRIVER = shutil.which("chromedriver")
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.skipif(CHROMIUM is None or DRIVER is None,
+                    reason="headless Chromium is not installed (apt-get install chromium chromium-driver)")
+def test_the_page_draws_each_persons_skeleton_in_its_tracks_colour(tiny_model_path):
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install .[live])")
+    from selenium.webdriver.chrome.service import Service
+
+    from fmcw.config import RadarConfig
+    from live.cli import _message, page_setup
+    from live.web import LiveServer
+    from pose.checkpoint import load_checkpoint
+
+    cfg = RadarConfig.default()
+    src = SimSource(cfg, scene="crowd", n_people=2, n_frames=20, seed=0, n_scatterers=100, duration_frames=20)
+    model = load_checkpoint(tiny_model_path)
+    tracker = GroupTracker(TrackerParams(frame_period_s=cfg.frame_period_s),
+                           sensor_position_m=src.mountings["R-1"].position_m)
+    _warm(tracker)
+    session = LiveSession(src, model, build_backend("eager", model.net, model.encoder.input_shape), queue_frames=64,
+                          tracker=tracker)
+    server = LiveServer("127.0.0.1", 0, setup=page_setup(src), metrics=session.metrics).start()
+    session.on_output = lambda sk: server.publish(_message(session, sk, False))
+    profile = tempfile.mkdtemp(prefix="live-chromium-")
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 f"--user-data-dir={profile}", "--window-size=1400,900"):
+        opts.add_argument(flag)
+    driver = None
+    try:
+        driver = webdriver.Chrome(service=Service(DRIVER), options=opts)
+        driver.set_page_load_timeout(30)
+        driver.get(server.url)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and not driver.execute_script("return typeof setup !== 'undefined' && "
+                                                                     "setup.radars.length > 0"):
+            time.sleep(0.2)
+        session.start()
+        session.run(60.0)  # until the source's 20 frames went through; the page keeps the last one drawn
+        time.sleep(1.0)
+        # the last message and, in the top view, the colour under every joint of the person drawn last
+        snap = driver.execute_script("""
+            const msg = window.liveLast, e = setup.extent_m, cv = document.getElementById('top');
+            const v = view(cv, e.x, e.y), ctx = cv.getContext('2d');
+            const [id, joints] = msg.people[msg.people.length - 1];
+            const px = joints.map((q) => Array.from(ctx.getImageData(Math.round(v.px(q[0])),
+                                                                    Math.round(v.py(q[1])), 1, 1).data));
+            return {msg, id, px, colours: msg.people.map((p) => trackColour(p[0]))};
+        """)
+    finally:
+        if driver is not None:
+            driver.quit()
+        session.stop()
+        server.stop()
+        shutil.rmtree(profile, ignore_errors=True)
+    msg = snap["msg"]
+    assert "joints" not in msg and len(msg["people"]) == 2 and len({p[0] for p in msg["people"]}) == 2
+    assert len(set(snap["colours"])) == 2  # two tracks, two colours
+    want = [int(snap["colours"][-1][k:k + 2], 16) for k in (1, 3, 5)]
+    hits = sum(1 for rgba in snap["px"] if max(abs(a - b) for a, b in zip(rgba, want)) <= 8)  # antialiasing
+    assert hits >= 20, (want, snap["px"])  # a joint may sit under a track's ring or id
