@@ -5,7 +5,7 @@ Usage::
     fmcw track INPUT [--cfg CFG] [--format F] [--r2 INPUT2] [mounting options]
                -o TRACKS.npz [--json-lines] [--truth SCENE/] [--max-tracks N]
                [--state-model cv2d|ca2d|cv3d|ca3d] [--boundary-box X0,X1,Y0,Y1,Z0,Z1 ...]
-               [--static-box X0,X1,Y0,Y1,Z0,Z1 ...]
+               [--static-box X0,X1,Y0,Y1,Z0,Z1 ...] [--scene-boxes FILE.json|SCENE/]
 
 INPUT is a capture (run through the radar chain with the profile,
 chain and mounting options of ``fmcw process``) or a point NPZ (``fmcw
@@ -24,6 +24,14 @@ and a 2-D track's height becomes the median height of its R-2 points.
 scores the active tracks with motmetrics after ``--warmup-frames`` frames:
 MOTA, IDF1, identity switches and the position error, beside the same
 figures of a nearest-neighbour tracker (:class:`fmcw.tracking.NearestNeighbourTracker`).
+
+Boundary and static boxes come from ``--boundary-box``/``--static-box``, or
+from the scene: ``--scene-boxes`` names a JSON file ``{"boundary_boxes":
+[[x0, x1, y0, y1, z0, z1], ...], "static_boxes": [...]}`` (one or both keys,
+at most :data:`fmcw.tracking.MAX_BOXES` boxes each, finite numbers with each
+min < max; world metres) or a folder of ``fmcw simulate`` (its
+``scene.json``'s ``tracking_boxes``: the simulated room). A kind of box given
+both ways is refused.
 
 Refused with exit 2 and one line: points without velocity, mounting
 options that disagree with the point file's, an R-2 input not in world axes
@@ -72,6 +80,9 @@ def register(sub) -> None:
     p.add_argument("--static-box", action="append", default=[], metavar="X0,X1,Y0,Y1,Z0,Z1",
                    help="where a person may stand or sit still and keep the track (repeatable; default the "
                         "boundary boxes)")
+    p.add_argument("--scene-boxes", metavar="FILE.json|SCENE/",
+                   help="boundary and static boxes of the scene: a JSON file {\"boundary_boxes\": [[X0,X1,Y0,Y1,Z0,"
+                        "Z1], ...], \"static_boxes\": [...]} or a fmcw simulate folder (its scene.json)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=_track)
 
@@ -85,6 +96,7 @@ def _track(args) -> int:
     if args.warmup_frames < 0:
         raise ParameterError(f"--warmup-frames = {args.warmup_frames} is outside the allowed range [0, inf)")
     truth = _truth(args.truth) if args.truth else None
+    boxes = _scene_boxes(args.scene_boxes) if args.scene_boxes else {}  # refused before the input is read
     clouds, prov = _clouds(args.input, args, role="INPUT")
     if args.output is None and not args.json_lines:
         raise ParameterError("fmcw track needs -o TRACKS.npz or --json-lines")
@@ -92,7 +104,7 @@ def _track(args) -> int:
     if args.r2:
         r2_clouds, r2_prov = _clouds(args.r2, args, role="--r2")
         _check_pair(prov, r2_prov, args)
-    params = _params(args, prov, clouds)
+    params = _params(args, prov, clouds, boxes)
     sensor = prov["mounting"]["position_m"] if prov.get("mounting") else [0.0, 0.0, 0.0]
     tracker = GroupTracker(params, sensor_position_m=sensor)
     r2_by_frame = {c.frame: c for c in r2_clouds} if r2_clouds is not None else None
@@ -240,7 +252,7 @@ def _check_pair(prov, r2_prov, args):
                              "recording run the same one")
 
 
-def _params(args, prov, clouds):
+def _params(args, prov, clouds, boxes):
     from ..tracking import TrackerParams, parse_box
 
     kw = {"max_tracks": args.max_tracks}
@@ -251,11 +263,54 @@ def _params(args, prov, clouds):
     if model is None:
         model = "cv3d" if _measures_elevation(prov) else "cv2d"
     kw["state_model"] = model
-    if args.boundary_box:
-        kw["boundary_boxes"] = tuple(parse_box(b) for b in args.boundary_box)
-    if args.static_box:
-        kw["static_boxes"] = tuple(parse_box(b) for b in args.static_box)
+    kw.update(boxes)
+    for key, option, given in (("boundary_boxes", "--boundary-box", args.boundary_box),
+                               ("static_boxes", "--static-box", args.static_box)):
+        if given and key in kw:
+            raise ParameterError(f"{option} and --scene-boxes {args.scene_boxes} both give the {key.replace('_', ' ')};"
+                                 " give them one way")
+        if given:
+            kw[key] = tuple(parse_box(b) for b in given)
     return TrackerParams(**kw)
+
+
+#: Largest --scene-boxes JSON file read (a few boxes: under a kilobyte; scene.json: see fmcw.simulate.sidecar).
+_BOXES_MAX_BYTES = 1 << 16
+
+
+def _scene_boxes(path) -> dict:
+    """The boxes of ``--scene-boxes``: a JSON file of boxes, or a fmcw simulate folder's scene.json."""
+    from ..errors import FmcwError
+    from ..simulate.sidecar import read_sidecar
+    from ..tracking import scene_boxes_from_json
+    from ..untrusted import read_bounded
+
+    p = Path(path)
+    if p.is_dir():
+        side = p / "scene.json"
+        if not side.is_file():
+            raise ParameterError(f"--scene-boxes {path}: no scene.json there (give a folder of fmcw simulate or a "
+                                 "JSON file of boxes)")
+        try:
+            doc = read_sidecar(side)
+        except FmcwError as exc:
+            raise ParameterError(f"--scene-boxes {path}: {exc}") from None
+        if "tracking_boxes" not in doc:
+            raise ParameterError(f"--scene-boxes {path}: its scene.json has no tracking_boxes (written before fmcw "
+                                 "simulate recorded them); simulate it again, or give the boxes")
+        return scene_boxes_from_json(doc["tracking_boxes"], f"--scene-boxes {side} tracking_boxes")
+    try:
+        text = read_bounded(p, max_bytes=_BOXES_MAX_BYTES, what="--scene-boxes file").decode("utf-8")
+        doc = json.loads(text)
+    except FmcwError as exc:
+        raise ParameterError(f"--scene-boxes: {exc}") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"--scene-boxes {path}: not UTF-8 text") from None
+    except RecursionError:
+        raise ParameterError(f"--scene-boxes {path}: not readable as JSON (nested too deeply)") from None
+    except ValueError as exc:
+        raise ParameterError(f"--scene-boxes {path}: not readable as JSON ({exc})") from None
+    return scene_boxes_from_json(doc, f"--scene-boxes {path}")
 
 
 def _frame_period_s(prov, clouds):

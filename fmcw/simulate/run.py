@@ -63,7 +63,7 @@ def run_simulation(cfg, scene_kind: str, n_frames: int, seed: int, output, *, po
     from ..capture import write_capture, write_capture_profile
     from ..capture.profile import profile_copy_path
     from .human import JOINT_NAMES, N_JOINTS
-    from .scene import SceneSimulator, make_scene
+    from .scene import SceneSimulator, make_scene, room_boxes
     from .sidecar import parse_utc, write_sidecar
 
     n_frames = int(n_frames)
@@ -139,5 +139,6 @@ def run_simulation(cfg, scene_kind: str, n_frames: int, seed: int, output, *, po
                   ground_truth={"file": "skeleton.npz", "joint_names": list(JOINT_NAMES),
                                 "axes": "world: x right and y along R-1's boresight, z up, origin on the floor "
                                         "below the radars, metres; joints_<radar>: that radar's board frame",
-                                "time": "pose_time_s: the centre of each frame's active chirps"})
+                                "time": "pose_time_s: the centre of each frame's active chirps"},
+                  tracking_boxes=room_boxes())
     return {"output": str(out), "n_frames": n_frames, "captures": captures}

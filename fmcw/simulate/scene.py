@@ -43,6 +43,7 @@ __all__ = [
     "SCENES",
     "paper_radars",
     "room_clutter",
+    "room_boxes",
     "make_scene",
     "crowd_people",
     "CROWD_MAX_PEOPLE",
@@ -160,8 +161,34 @@ def paper_radars(position_m=(0.0, 0.0, 1.0), board="AWR1642BOOST", frontend: Fro
             Radar("R-2", Mounting.elevation_radar(position_m), b, fes[1])]
 
 
-def room_clutter(seed=None, width_m: float = 5.0, depth_m: float = 5.0, height_m: float = 2.5,
-                 spacing_m: float = 0.8, wall_rcs_dbsm: float = -5.0, furniture: bool = True) -> Scatterer:
+#: The simulated room (:func:`room_clutter`'s walls; :func:`room_boxes`): width across x, depth along y, height (m).
+ROOM_WIDTH_M, ROOM_DEPTH_M, ROOM_HEIGHT_M = 5.0, 5.0, 2.5
+
+
+def room_boxes(width_m: float = ROOM_WIDTH_M, depth_m: float = ROOM_DEPTH_M, height_m: float = ROOM_HEIGHT_M) -> dict:
+    """The group tracker's boxes of the simulated room, as ``fmcw simulate`` writes them into ``scene.json``.
+
+    The boundary box is the room itself: across between the side walls (x =
+    ±width/2), from 0.2 m in front of the radars to the back wall (y =
+    depth), from 0.2 m below the floor to 0.2 m above the ceiling (elevation
+    noise); points outside it are outside the scene. The static box, where a
+    person standing or sitting still keeps their track, is the room 0.3 m in
+    from its walls. Keys and layout as :class:`fmcw.tracking.TrackerParams`
+    (``[x0, x1, y0, y1, z0, z1]``, world metres).
+
+    Examples
+    --------
+    >>> room_boxes()["boundary_boxes"]
+    [[-2.5, 2.5, 0.2, 5.0, -0.2, 2.7]]
+    """
+    w, d, h = float(width_m) / 2, float(depth_m), float(height_m)
+    return {"boundary_boxes": [[-w, w, 0.2, d, -0.2, h + 0.2]],
+            "static_boxes": [[-w + 0.3, w - 0.3, 0.5, d - 0.3, 0.0, h]]}
+
+
+def room_clutter(seed=None, width_m: float = ROOM_WIDTH_M, depth_m: float = ROOM_DEPTH_M,
+                 height_m: float = ROOM_HEIGHT_M, spacing_m: float = 0.8, wall_rcs_dbsm: float = -5.0,
+                 furniture: bool = True) -> Scatterer:
     """Static clutter of a room: back and side walls as jittered point grids, and furniture clusters.
 
     Parameters

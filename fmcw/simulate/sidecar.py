@@ -14,8 +14,13 @@ One file (``scene.json``) per simulation run::
                  ...],
       "frames": {"n_frames": N, "frame_period_s": ..., "start_utc": "...",
                  "frame_start_s": [...], "frame_start_utc": [...], "pose_time_s": [...]},
-      "ground_truth": {"file": "skeleton.npz", "joint_names": [...], "axes": "..."}
+      "ground_truth": {"file": "skeleton.npz", "joint_names": [...], "axes": "..."},
+      "tracking_boxes": {"boundary_boxes": [[x0, x1, y0, y1, z0, z1]], "static_boxes": [[...]]}
     }
+
+``tracking_boxes`` (:func:`fmcw.simulate.scene.room_boxes`: the simulated
+room) is what ``fmcw track --scene-boxes SCENE/`` reads; runs written
+before it existed have none.
 
 Each capture also has its own profile copy and sidecar beside it
 (:func:`fmcw.capture.write_capture_profile`): that is what readers use;
@@ -94,7 +99,8 @@ def _jsonable(obj):
 
 
 def write_sidecar(path, *, cfg, scene, n_frames: int, start_utc: _dt.datetime, frame_start_s, pose_time_s,
-                  simulation: dict, captures: dict, ground_truth: dict | None = None) -> Path:
+                  simulation: dict, captures: dict, ground_truth: dict | None = None,
+                  tracking_boxes: dict | None = None) -> Path:
     """Write the sidecar JSON.
 
     Parameters
@@ -115,6 +121,8 @@ def write_sidecar(path, *, cfg, scene, n_frames: int, start_utc: _dt.datetime, f
         ``{radar name: {"format": ..., "files": [relative paths]}}``.
     ground_truth : dict, optional
         Where the skeletons are and what they mean.
+    tracking_boxes : dict, optional
+        The group tracker's boundary and static boxes of the scene (``fmcw track --scene-boxes``).
     """
     from .. import __version__
 
@@ -148,6 +156,8 @@ def write_sidecar(path, *, cfg, scene, n_frames: int, start_utc: _dt.datetime, f
         },
         "ground_truth": ground_truth,
     }
+    if tracking_boxes is not None:
+        doc["tracking_boxes"] = tracking_boxes
     path = Path(path)
     path.write_text(json.dumps(_jsonable(doc), indent=1) + "\n", encoding="utf-8")
     return path

@@ -19,12 +19,14 @@ from .group import (MAX_TRACK_ID, POINT_NOT_ASSOCIATED, POINT_OUTSIDE, POINT_TOO
                     STATE_NAMES, TRACK_DTYPE, GroupTracker, TrackFrame)
 from .files import TrackFile, load_tracks, save_tracks
 from .nearest import NearestNeighbourTracker, assign_by_depth
-from .params import STATE_MODELS, TrackerParams, parse_box
+from .params import MAX_BOXES, STATE_MODELS, TrackerParams, parse_box, scene_boxes_from_json
 
 __all__ = [
     "TrackerParams",
     "STATE_MODELS",
     "parse_box",
+    "scene_boxes_from_json",
+    "MAX_BOXES",
     "GroupTracker",
     "TrackFrame",
     "TRACK_DTYPE",

@@ -15,11 +15,55 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 from ..errors import ParameterError
 
-__all__ = ["TrackerParams", "STATE_MODELS", "parse_box"]
+__all__ = ["TrackerParams", "STATE_MODELS", "MAX_BOXES", "parse_box", "scene_boxes_from_json"]
 
 #: State models: (dimensions of position, constant acceleration?). TI's ``stateVectorType``
 #: GTRACK_STATE_VECTORS_2DV, 2DA, 3DV, 3DA.
 STATE_MODELS = {"cv2d": (2, False), "ca2d": (2, True), "cv3d": (3, False), "ca3d": (3, True)}
+
+#: Most boundary boxes, and most static boxes, of one scene (every point is tested against each box).
+MAX_BOXES = 8
+
+#: The keys of a scene's boxes (``--scene-boxes FILE.json``, ``scene.json``'s ``tracking_boxes``).
+BOX_KEYS = ("boundary_boxes", "static_boxes")
+
+
+def scene_boxes_from_json(doc, where: str) -> dict:
+    """``{"boundary_boxes": (...), "static_boxes": (...)}`` (6-tuples, only the keys given) of a JSON object.
+
+    ``doc`` is untrusted (a file's): an object with one or both of
+    :data:`BOX_KEYS`, each a list of at most :data:`MAX_BOXES` boxes
+    ``[x0, x1, y0, y1, z0, z1]`` of finite numbers (metres) with each min <
+    max; anything else is a :class:`ParameterError` naming ``where``.
+
+    Examples
+    --------
+    >>> scene_boxes_from_json({"boundary_boxes": [[-2, 2, 0.2, 5, 0, 2.5]]}, "boxes.json")
+    {'boundary_boxes': ((-2.0, 2.0, 0.2, 5.0, 0.0, 2.5),)}
+    """
+    from ..untrusted import excerpt
+
+    if not isinstance(doc, dict) or not doc:
+        raise ParameterError(f"{where}: expected an object with {' and/or '.join(BOX_KEYS)}, got {excerpt(doc)}")
+    unknown = sorted(set(doc) - set(BOX_KEYS))
+    if unknown:
+        raise ParameterError(f"{where}: unknown key(s) {unknown}; the keys are {list(BOX_KEYS)}")
+    out = {}
+    for key, boxes in doc.items():
+        if not isinstance(boxes, list) or (key == "boundary_boxes" and not boxes) or len(boxes) > MAX_BOXES:
+            least = 1 if key == "boundary_boxes" else 0
+            raise ParameterError(f"{where}: {key} = {excerpt(boxes)} must be a list of {least} to {MAX_BOXES} boxes "
+                                 "[x0, x1, y0, y1, z0, z1]")
+        checked = []
+        for k, box in enumerate(boxes):
+            if (not isinstance(box, list) or len(box) != 6
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                               for v in box)):
+                raise ParameterError(f"{where}: {key}[{k}] = {excerpt(box)} must be six finite numbers "
+                                     "[x0, x1, y0, y1, z0, z1] in metres")
+            checked.append(_check_box(box, f"{where}: {key}[{k}]"))
+        out[key] = tuple(checked)
+    return out
 
 
 
@@ -204,6 +248,9 @@ class TrackerParams:
         object.__setattr__(self, "gating_limits", lim)
         if not self.boundary_boxes:
             raise ParameterError("boundary_boxes is empty; give at least one box (X0,X1,Y0,Y1,Z0,Z1)")
+        for name in BOX_KEYS:
+            if len(getattr(self, name)) > MAX_BOXES:
+                raise ParameterError(f"{name}: {len(getattr(self, name))} boxes; at most {MAX_BOXES}")
         object.__setattr__(self, "boundary_boxes",
                            tuple(_check_box(b, "boundary box") for b in self.boundary_boxes))
         object.__setattr__(self, "static_boxes", tuple(_check_box(b, "static box") for b in self.static_boxes))
