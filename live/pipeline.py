@@ -99,8 +99,9 @@ class LiveSession:
         (``[[id, x_m, y_m, z_m], ...]`` of the active tracks), ``people`` (``[[id, joints_m
         (25, 3)], ...]``: each active track's skeleton from its own points, :mod:`live.people`;
         needs a single-frame model) and ``n_ambiguous`` (R-2 points between two tracks at one
-        depth). Without one, a replayed people-tracking demo's recording gives the chip's own
-        tracks there (and no ``people``).
+        depth); the time of the tracker and the per-track skeletons is the ``people`` stage
+        (``e2e`` ends at the whole cloud's skeleton, before it). Without one, a replayed
+        people-tracking demo's recording gives the chip's own tracks there (and no ``people``).
     """
 
     def __init__(self, source, model, predict, *, tolerance_s: float = 0.025, queue_frames: int = 4,
@@ -123,6 +124,8 @@ class LiveSession:
                        "assoc": DropOldestQueue(2 * queue_frames, "assoc", key=lambda item: item[0].radar),
                        "pose": DropOldestQueue(queue_frames, "pose")}
         self.meters = {s: StageMeter(s) for s in _STAGES}
+        if tracker is not None:  # the tracker and the per-track skeletons, after e2e's end (the whole cloud's)
+            self.meters["people"] = StageMeter("people")
         self.chains = {}
         if source.raw:
             from fmcw.chain import Chain
@@ -285,6 +288,7 @@ class LiveSession:
                 from .people import track_skeletons
 
                 sk["people"], sk["n_ambiguous"] = track_skeletons(enc, self.predict, tf, p1, p2)
+                self.meters["people"].add(time.perf_counter() - t2)
             if a is None and chip is not None and int(f1.frame) in chip:  # the chip's own tracker (TI TLVs)
                 a = chip[int(f1.frame)].active
             if a is not None:

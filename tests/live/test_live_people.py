@@ -75,6 +75,7 @@ def test_a_simulated_crowd_of_two_gives_two_skeletons_that_pose_predict_tracks_a
     s.stop()
     assert not s.errors
     assert len(out) >= n_frames - 5  # a frame may be dropped on a busy machine (the queues drop the oldest)
+    assert s.metrics()["stages"]["people"]["count"] == len(out)  # the per-track work has its own stage time
     # after the tracker's allocation (a few frames), every frame has both people, each with its own skeleton
     late = [o for o in out if o["frame"] >= 8]
     assert len(late) >= n_frames - 8 - 5
