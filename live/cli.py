@@ -6,7 +6,7 @@ Usage::
               [--replay PATH [--replay-r2 PATH] [--speed X] [--loop]]
               [--host 127.0.0.1] [--port 8765] [--no-web] [--duration-s S] [--record DIR] [--rerun TARGET]
               [--backend auto|eager|torchscript|int8|lowrank|onnx] [--backend-from BENCH.json]
-              [--json]
+              [--json] [--tracks] [--scene S --people N]
 
 Sources (R-1 and R-2 alike): ``sim`` the simulator in process (a person seen
 by the paper's two radars, raw ADC through the chain; the default);
@@ -19,6 +19,12 @@ the end); ``dca1000`` two real DCA1000s (``--r1-dca-ip``, ``--r1-udp-port``,
 record``'s set-up). ``--replay`` plays recorded files at their frame rate
 times ``--speed`` instead: a ``--record`` folder, a ``fmcw simulate`` folder,
 point NPZ files or ``.dat`` data-port recordings.
+
+``--tracks`` tracks the people in R-1's clouds (:class:`fmcw.tracking.GroupTracker`)
+and gives each active track its own skeleton from its own points
+(:mod:`live.people`, split as ``fmcw pose predict --tracks`` splits them),
+drawn in the track's colour and recorded by ``--record`` as ``people_*.npz``;
+it needs a single-frame model. ``--scene crowd --people N`` simulates a crowd.
 
 A temporal model (``fmcw pose train --model temporal``) runs with a rolling
 window of its last N frames (:class:`live.inference.RollingWindow`): each

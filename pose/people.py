@@ -6,6 +6,8 @@ that track (TRACKS.npz's ``point_track``) and, with the paper's second
 radar, the R-2 points nearest the track in depth
 (:func:`fmcw.tracking.assign_by_depth`) are encoded and predicted as one
 person's cloud, exactly as the single-person path encodes a whole frame.
+:func:`track_points` is that split for one frame; ``fmcw live --tracks``
+(:mod:`live.people`) uses it too, so that both select a person's points alike.
 
 Where it fails: R-2 sees height and depth, not the lateral position, so
 two people at one depth (within ``ambiguity_m``, 0.3 m) cannot be told
