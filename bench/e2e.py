@@ -79,6 +79,7 @@ def _model(path, window=None):
         return model
     import numpy as np
 
+    from fmcw.pointcloud import DEFAULT_POWER_FIELD
     from pose.checkpoint import PoseModel
     from pose.encode import ImageEncoder
     from pose.model import MmPoseNet, TemporalConfig, TemporalNet
@@ -86,7 +87,9 @@ def _model(path, window=None):
     enc = ImageEncoder(bounds={"depth_m": (0.0, 6.0), "lateral_m": (-3.0, 3.0), "elevation_m": (-1.0, 3.0),
                                "power_xy_db": (0.0, 80.0), "power_xz_db": (0.0, 80.0)})
     net = MmPoseNet() if window is None else TemporalNet(TemporalConfig(window=int(window)))
-    return PoseModel(net.eval(), enc, np.zeros((25, 3), np.float32), info={"two_radar": True})
+    # as if trained on the simulated pose dataset: clouds without peak grouping, the default power field
+    summary = {"peak_grouping": False, "power_field": DEFAULT_POWER_FIELD}
+    return PoseModel(net.eval(), enc, np.zeros((25, 3), np.float32), info={"two_radar": True, "provenance": summary})
 
 
 def _stats_ms(seconds) -> dict:
@@ -114,11 +117,14 @@ def _temporal(cfg, model, xs, sim, frames, backend_repeat, tolerance_cm, path, w
             "model_ms": _stats_ms(t["model"]), "e2e": _stats_ms(t["e2e"]), "target_model_ms": 2.0}
 
 
-class _Frame:
-    """What the e2e loop needs from one radar frame: a timestamp and an index."""
+def _loops(cfg, model, mountings) -> dict:
+    """One :class:`fmcw.chain.FrameLoop` per radar, its chain made as the model's training clouds were
+    (:func:`fmcw.provenance.pose_chain_options` of the checkpoint's provenance)."""
+    from fmcw.chain import Chain, FrameLoop
+    from fmcw.provenance import pose_chain_options
 
-    def __init__(self, t):
-        self.timestamp_s = t
+    summary = model.info.get("provenance")
+    return {r: FrameLoop(Chain(cfg, mounting=m, **pose_chain_options(summary, r))) for r, m in mountings.items()}
 
 
 def _loop(cfg, model, predict, frames, n, time_stages=True):
@@ -127,32 +133,35 @@ def _loop(cfg, model, predict, frames, n, time_stages=True):
 
     import numpy as np
 
-    from fmcw.chain import Chain
+    from fmcw.provenance import pose_power_field
     from live.associate import Associator
     from live.pipeline import cloud_xyzp
     from pose.data import Clouds
 
-    chains = {r: Chain(cfg, mounting=m, peak_grouping=False) for r, m in frames["mountings"].items()}
+    loops = _loops(cfg, model, frames["mountings"])
+    power_field = pose_power_field(model.info.get("provenance"))
     assoc = Associator(0.5 * float(cfg.frame_period_s))
     enc = model.encoder
     period = float(cfg.frame_period_s)
     a1, a2 = frames["R-1"], frames["R-2"]
     m = len(a1)
-    for k in range(min(m, 3)):  # warm-up: compile or load the kernels, touch the buffers
-        chains["R-1"](a1[k]), chains["R-2"](a2[k])
+    for radar, loop in loops.items():  # warm-up: compile or load the kernels; calibDcRangeSig from the scene
+        loop.warm_up()
+        loop.calibrate(frames[radar])
+    l1, l2 = loops["R-1"], loops["R-2"]
     out = {s: np.empty(n) for s in ("chain_r1", "chain_r2", "associate", "encode", "model", "e2e")}
     pc = time.perf_counter
     for i in range(n):
         k = i % m
         t0 = pc()
-        c1 = chains["R-1"](a1[k], frame=i, timestamp_s=i * period)
+        c1 = l1.step(a1[k], i, i * period)
         t1 = pc()
-        c2 = chains["R-2"](a2[k], frame=i, timestamp_s=i * period + 0.002)
+        c2 = l2.step(a2[k], i, i * period + 0.002)
         t2 = pc()
         assoc.add("R-1", i * period, c1)
         pair = assoc.add("R-2", i * period + 0.002, c2)
         t3 = pc()
-        p1, p2 = cloud_xyzp(pair[0]), cloud_xyzp(pair[1])
+        p1, p2 = cloud_xyzp(pair[0], power_field), cloud_xyzp(pair[1], power_field)
         x = enc.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)])))
         t4 = pc()
         joints = predict(x)
@@ -208,12 +217,15 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
     model = _model(model_path)
     sim = _simulate(cfg, scene_frames, seed)
     # the backends compared on the encoded frames of this scene
-    from fmcw.chain import Chain
+    from fmcw.provenance import pose_power_field
 
-    chains = {r: Chain(cfg, mounting=m, peak_grouping=False) for r, m in sim["mountings"].items()}
+    loops = _loops(cfg, model, sim["mountings"])
+    power_field = pose_power_field(model.info.get("provenance"))
+    for radar, loop in loops.items():
+        loop.calibrate(sim[radar])
     xs = []
     for k in range(len(sim["R-1"])):
-        p1, p2 = cloud_xyzp(chains["R-1"](sim["R-1"][k])), cloud_xyzp(chains["R-2"](sim["R-2"][k]))
+        p1, p2 = (cloud_xyzp(loops[r].step(sim[r][k], k), power_field) for r in ("R-1", "R-2"))
         xs.append(model.encoder.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)]))))
     xs = np.concatenate(xs)
     table = compare_backends(model.net, xs, repeat=int(backend_repeat))
@@ -260,7 +272,7 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
         "tolerance_cm": float(tolerance_cm),
         "model": model_path or "untrained mm-Pose (paper architecture)",
         "frames": int(frames),
-        "fft_backend": chains["R-1"].fft_backend,
+        "fft_backend": loops["R-1"].chain.fft_backend,
         "target_p99_ms": 3.0,
     }
 

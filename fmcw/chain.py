@@ -42,6 +42,7 @@ clutter removal and detection-matrix accumulation.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -73,7 +74,8 @@ from .dsp.range_doppler import (
 from .errors import ParameterError
 from .pointcloud import POINT_DTYPE, PointCloud
 
-__all__ = ["Chain", "ChainSettings", "STAGES", "default_cfar", "resolve_settings"]
+__all__ = ["Chain", "ChainSettings", "FrameLoop", "ProcessedFrame", "STAGES", "default_cfar", "process_frames",
+           "resolve_settings"]
 
 #: Stage names of :attr:`Chain.timings`, in processing order.
 STAGES = ("convert", "range_fft", "doppler", "cfar", "locate")
@@ -446,17 +448,11 @@ class Chain:
             Of the (first) frame; a batch counts on by one frame and one
             frame period.
         """
-        x = np.asarray(adc)
+        x = self._checked(adc)
         s = self.settings
         base = (s.n_loops, s.n_tx, s.n_rx, s.n_samples)
-        if np.iscomplexobj(x) or not s.complex_adc:
-            nd = 4
-        else:
-            nd = 5
-            base = base + (2,)
-        if x.ndim < nd or x.shape[x.ndim - nd:] != base:
-            raise ParameterError(f"adc has shape {x.shape}; this chain expects {base} (optionally after batch axes)"
-                                 f" of {'complex' if nd == 4 and s.complex_adc else 'int16'} data")
+        nd = 4 if (np.iscomplexobj(x) or not s.complex_adc) else 5
+        base = base + (2,) * (nd - 4)
         if x.ndim == nd:
             return self._frame(x, int(frame), float(timestamp_s))
         lead = x.shape[: x.ndim - nd]
@@ -467,13 +463,47 @@ class Chain:
             return out
         return np.array(out, dtype=object).reshape(lead).tolist()
 
-    def process(self, frames, first_frame=0, first_timestamp_s=0.0):
-        """Yield one cloud per frame of an iterable."""
-        period = self.cfg.frame_period_s
-        for i, f in enumerate(frames):
-            yield self(f, first_frame + i, first_timestamp_s + i * period)
+    # ------------------------------------------------------------------ calibDcRangeSig
+
+    @property
+    def dc_reference_frames(self) -> int:
+        """Frames whose chirps calibDcRangeSig averages (``ceil(n_average / n_loops)``; 0 when off)."""
+        s = self.settings
+        return 0 if s.dc_bins is None else -(-s.dc_n_average // s.n_loops)
+
+    def calibrate_dc(self, adc) -> bool:
+        """Add one frame's chirps to the DC range-signature calibration (convert and range FFT only).
+
+        Returns True once calibrated (or when calibDcRangeSig is off); the
+        frame itself gives no points. :func:`process_frames` calibrates this
+        way from the capture's first frames before any frame is processed.
+        """
+        s = self.settings
+        if s.dc_bins is None or self._dc_sig is not None:
+            return True
+        self._convert(self._checked(adc, single=True))
+        self._dc_calibrate(self._range_fft())
+        return self._dc_sig is not None
+
+    def finish_dc_calibration(self) -> None:
+        """End the calibration with the chirps seen so far (a capture shorter than the reference frames)."""
+        if self.settings.dc_bins is not None and self._dc_sig is None and self._dc_count:
+            self._dc_sig = (self._dc_sum / self._dc_count).astype(np.complex64)
 
     # ------------------------------------------------------------------ stages
+
+    def _checked(self, adc, single=False):
+        """``adc`` as an array of this chain's frame shape (after batch axes unless ``single``)."""
+        x = np.asarray(adc)
+        s = self.settings
+        base = (s.n_loops, s.n_tx, s.n_rx, s.n_samples)
+        nd = 4 if (np.iscomplexobj(x) or not s.complex_adc) else 5
+        base = base + (2,) * (nd - 4)
+        if x.ndim < nd or x.shape[x.ndim - nd:] != base or (single and x.ndim != nd):
+            raise ParameterError(f"adc has shape {x.shape}; this chain expects {base}"
+                                 f"{'' if single else ' (optionally after batch axes)'}"
+                                 f" of {'complex' if nd == 4 and s.complex_adc else 'int16'} data")
+        return x
 
     def _convert(self, x):
         s = self.settings
@@ -616,3 +646,136 @@ class Chain:
         s = self.settings
         shape = (s.n_doppler, s.n_virtual, s.n_range)
         return (self._dre.reshape(shape) + 1j * self._dim.reshape(shape)).astype(np.complex64)
+
+
+# ---------------------------------------------------------------------------- the frame loop
+
+
+@dataclass
+class ProcessedFrame:
+    """One frame through :func:`process_frames`.
+
+    Attributes
+    ----------
+    index : int
+        Frame index in the capture (the cloud's ``frame``).
+    timestamp_s : float
+        ``index * frame_period_s`` (the cloud's ``timestamp_s``).
+    complete : bool
+        False for a frame with lost (zero-filled) or missing data.
+    adc : numpy.ndarray
+        The frame's int16 samples.
+    cloud : PointCloud or None
+        The chain's points; None when the loop runs without a chain (reading only).
+    """
+
+    index: int
+    timestamp_s: float
+    complete: bool
+    adc: np.ndarray
+    cloud: PointCloud | None
+
+
+class FrameLoop:
+    """The one frame loop of the toolkit: what every command, the archive, the plots, ``bench e2e`` and ``live``
+    do with a frame.
+
+    - **warm-up** (:meth:`warm_up`): the chain's kernels compiled (or loaded from numba's cache) on a frame of
+      zeros before any timed frame; the chain's state is reset after it.
+    - **DC calibration** (calibDcRangeSig, :meth:`calibrate`): the signature is the mean of the first
+      ``dc_n_average`` chirps of the capture (its first :attr:`Chain.dc_reference_frames` frames), computed
+      before the first processed frame whatever that frame is, so frame ``k`` gives the same points from
+      ``fmcw process --frames k:``, an archive partition, ``fmcw plot --frame k`` or a replay. A stream with
+      no capture behind it (a live board) calibrates on its first frames as they come, as TI's demo does.
+    - **damaged frames**: counted (:attr:`damaged`), processed as read (lost data zero-filled).
+    - **timestamps**: ``index * frame_period_s`` unless the source gives its own.
+
+    ``chain`` None reads frames without processing them (``fmcw capture export``).
+    """
+
+    def __init__(self, chain, *, frame_period_s=None):
+        self.chain = chain
+        self.frame_period_s = float(chain.cfg.frame_period_s if frame_period_s is None else frame_period_s)
+        self.n_frames = 0
+        self.damaged = 0
+        self.n_points = 0
+
+    def warm_up(self) -> None:
+        """Run the chain once on a frame of zeros (compile its kernels), then reset its state."""
+        if self.chain is None:
+            return
+        s = self.chain.settings
+        shape = (s.n_loops, s.n_tx, s.n_rx, s.n_samples) + ((2,) if s.complex_adc else ())
+        self.chain(np.zeros(shape, np.int16))
+        self.chain.reset()
+
+    def calibrate(self, frames) -> int:
+        """calibDcRangeSig from the reference frames ``frames`` (a capture, or a sequence of ADC frames).
+
+        Starts the calibration afresh; returns the frames used (0 when calibDcRangeSig is off).
+        """
+        chain = self.chain
+        if chain is None or chain.settings.dc_bins is None:
+            return 0
+        chain.reset()
+        if hasattr(frames, "n_complete_frames"):
+            n = min(chain.dc_reference_frames, int(frames.n_complete_frames))
+            ref = (frames.frame(k).adc for k in range(n))
+        else:
+            ref = list(itertools.islice(frames, chain.dc_reference_frames))
+            n = len(ref)
+        for adc in ref:
+            chain.calibrate_dc(adc)
+        chain.finish_dc_calibration()
+        return n
+
+    def step(self, adc, index: int, timestamp_s=None, *, complete: bool = True):
+        """One frame: its :class:`PointCloud` (None without a chain), counted."""
+        t = int(index) * self.frame_period_s if timestamp_s is None else float(timestamp_s)
+        self.n_frames += 1
+        self.damaged += not complete
+        if self.chain is None:
+            return None
+        cloud = self.chain(adc, frame=int(index), timestamp_s=t)
+        self.n_points += len(cloud)
+        return cloud
+
+    def run(self, capture, frames, *, allow_partial: bool = False):
+        """Yield a :class:`ProcessedFrame` for each index of ``frames`` of ``capture`` (calibrated first)."""
+        self.calibrate(capture)
+        for k in frames:
+            f = capture.frame(k, allow_partial=allow_partial)
+            cloud = self.step(f.adc, f.index, complete=f.complete)
+            yield ProcessedFrame(int(f.index), int(f.index) * self.frame_period_s, bool(f.complete), f.adc, cloud)
+
+
+def process_frames(capture, chain, frames=None, *, allow_partial: bool = False, loop: FrameLoop | None = None):
+    """Frames ``frames`` (indices; default all complete frames) of an open ``capture`` through ``chain``.
+
+    The one frame loop (:class:`FrameLoop`): DC calibration from the capture's first frames, damaged frames
+    counted, timestamps ``index * frame_period_s``. Pass ``loop`` to read its counters afterwards
+    (``loop.damaged``, ``loop.n_points``); ``chain`` None reads the frames only.
+
+    Yields
+    ------
+    ProcessedFrame
+
+    Examples
+    --------
+    >>> from fmcw.config import RadarConfig
+    >>> cfg = RadarConfig.default().replace(n_loops=16, n_samples=64)
+    >>> class Zeros:  # anything with n_complete_frames and frame(k) is a capture here
+    ...     n_complete_frames = 3
+    ...     def frame(self, k, allow_partial=False):
+    ...         from fmcw.capture import CaptureFrame
+    ...         return CaptureFrame(k, np.zeros((16, 2, 4, 64, 2), np.int16))
+    >>> [(f.index, len(f.cloud)) for f in process_frames(Zeros(), Chain(cfg), range(1, 3))]
+    [(1, 0), (2, 0)]
+    """
+    if loop is None:
+        loop = FrameLoop(chain, frame_period_s=None if chain is not None else 0.0)
+    elif loop.chain is not chain:
+        raise ParameterError("process_frames: loop was built for another chain")
+    if frames is None:
+        frames = range(int(capture.n_complete_frames))
+    return loop.run(capture, frames, allow_partial=allow_partial)

@@ -317,7 +317,8 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
     Returns
     -------
     dict
-        ``output``, ``frame`` (the index drawn), ``kind``, ``n_points``.
+        ``output``, ``frame`` (the index drawn), ``kind``, ``n_points``, ``cloud`` (the frame's
+        :class:`~fmcw.pointcloud.PointCloud`, from :func:`fmcw.chain.process_frames` as ``fmcw process`` makes it).
     """
     if kind not in CAPTURE_KINDS:
         raise ParameterError(f"--kind = {kind!r} is not one of {CAPTURE_KINDS}")
@@ -328,8 +329,10 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
         raise ParameterError(f"{name}: no complete frame to plot; nothing written to {os.fspath(output)}")
     if not 0 <= k < n:
         raise ParameterError(f"--frame = {frame} is outside the allowed range [{-n}, {n - 1}]")
-    adc = capture[k]
-    cloud = chain(adc, frame=k, timestamp_s=k * chain.cfg.frame_period_s)
+    from .chain import process_frames
+
+    (done,) = process_frames(capture, chain, [k])
+    adc, cloud = done.adc, done.cloud
 
     import matplotlib
 
@@ -346,7 +349,7 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
             fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)
-    return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud)}
+    return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud), "cloud": cloud}
 
 
 def _draw_capture_frame(ax, fig, kind, adc, chain, cloud) -> str:

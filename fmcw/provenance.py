@@ -78,6 +78,8 @@ __all__ = [
     "encode_provenance",
     "decode_provenance",
     "pose_summary",
+    "pose_chain_options",
+    "pose_power_field",
     "compare_provenance",
     "describe_value",
 ]
@@ -332,3 +334,32 @@ def compare_provenance(trained: dict, given: dict, *, fields=POSE_FIELDS) -> tup
         elif t != g:
             mismatches.append((key, t, g))
     return mismatches, unknown
+
+
+def pose_chain_options(summary: dict | None, radar: str = "R-1") -> dict:
+    """The :class:`fmcw.chain.Chain` keywords that make clouds as a pose model's training clouds were made.
+
+    ``summary`` is the model's :func:`pose_summary` (``info["provenance"]`` of a checkpoint); ``radar`` picks
+    the R-1 or R-2 value where the two radars' clouds were made differently. A setting the summary does not
+    know is left to the profile's own command.
+
+    >>> pose_chain_options({"peak_grouping": False, "clutter_removal": {"R-1": True, "R-2": False}}, "R-2")
+    {'peak_grouping': False, 'clutter_removal': False}
+    """
+    out = {}
+    for key in ("peak_grouping", "clutter_removal"):
+        value = (summary or {}).get(key)
+        if isinstance(value, dict):
+            value = value.get(radar)
+        if isinstance(value, bool):
+            out[key] = value
+    return out
+
+
+def pose_power_field(summary: dict | None) -> str:
+    """The point field a pose model's images took their power from (:data:`POWER_FIELDS`; the default when
+    its summary does not say)."""
+    from .pointcloud import DEFAULT_POWER_FIELD
+
+    value = (summary or {}).get("power_field")
+    return value if value in POWER_FIELDS else DEFAULT_POWER_FIELD

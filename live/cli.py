@@ -186,7 +186,6 @@ def format_metrics(m: dict) -> str:
 
 def _handler(args) -> int:
     from fmcw.errors import FmcwError, ParameterError
-    from fmcw.pointcloud import DEFAULT_POWER_FIELD
     from pose.checkpoint import load_checkpoint
 
     from .pipeline import LiveSession
@@ -211,9 +210,8 @@ def _handler(args) -> int:
     recorder = Recorder(args.record, source) if args.record else None
     server = None
     counter = [0]
-    power_field = args.power_field or (model.info.get("provenance") or {}).get("power_field") or DEFAULT_POWER_FIELD
     session = LiveSession(source, model, predict, tolerance_s=args.tolerance_s, queue_frames=args.queue_frames,
-                          power_field=power_field, recorder=recorder)
+                          power_field=args.power_field, recorder=recorder)  # None: the model's own
     if not args.no_web:
         server = LiveServer(args.host, args.port, setup=page_setup(source), metrics=session.metrics).start()
 

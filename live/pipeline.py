@@ -21,6 +21,7 @@ import numpy as np
 
 from fmcw.errors import ParameterError
 from fmcw.pointcloud import DEFAULT_POWER_FIELD
+from fmcw.provenance import pose_chain_options, pose_power_field
 
 from .associate import RADARS, Associator
 from .stages import Closed, DropOldestQueue, StageMeter
@@ -67,10 +68,12 @@ class LiveSession:
         Association tolerance of R-1 and R-2 frames.
     queue_frames : int
         Length of each queue.
-    power_field : str
-        Point field feeding the images' power channel (as the model was trained).
+    power_field : str, optional
+        Point field feeding the images' power channel (default the model's own, from its provenance:
+        :func:`fmcw.provenance.pose_power_field`).
     chain_options : dict, optional
-        For :class:`fmcw.chain.Chain` of raw sources (default ``peak_grouping=False``, as the simulated training data).
+        For :class:`fmcw.chain.Chain` of raw sources, over the settings of the model's training clouds
+        (:func:`fmcw.provenance.pose_chain_options` of its provenance; the profile's own where it does not say).
     on_output : callable, optional
         Called with every :class:`Skeleton` (from the pose thread; keep it short).
     recorder : live.record.Recorder, optional
@@ -78,7 +81,7 @@ class LiveSession:
     """
 
     def __init__(self, source, model, predict, *, tolerance_s: float = 0.025, queue_frames: int = 4,
-                 power_field: str = DEFAULT_POWER_FIELD, chain_options=None, on_output=None, recorder=None):
+                 power_field: str | None = None, chain_options=None, on_output=None, recorder=None):
         if model.encoder is None:
             raise ParameterError("the live view needs an image model (mm-Pose), not the mean-pose baseline")
         if source.raw and source.cfg is None:
@@ -86,7 +89,8 @@ class LiveSession:
         self.source = source
         self.model = model
         self.predict = predict
-        self.power_field = power_field
+        summary = model.info.get("provenance") if isinstance(model.info, dict) else None
+        self.power_field = power_field or pose_power_field(summary)
         self.on_output = on_output
         self.recorder = recorder
         self.associator = Associator(tolerance_s)
@@ -96,11 +100,14 @@ class LiveSession:
                        "pose": DropOldestQueue(queue_frames, "pose")}
         self.meters = {s: StageMeter(s) for s in _STAGES}
         self.chains = {}
+        self.loops = {}
         if source.raw:
-            from fmcw.chain import Chain
+            from fmcw.chain import Chain, FrameLoop
 
-            opts = {"peak_grouping": False, **dict(chain_options or {})}
-            self.chains = {r: Chain(source.cfg, mounting=source.mountings[r], **opts) for r in RADARS}
+            self.chains = {r: Chain(source.cfg, mounting=source.mountings[r],
+                                    **{**pose_chain_options(summary, r), **dict(chain_options or {})})
+                           for r in RADARS}
+            self.loops = {r: FrameLoop(c) for r, c in self.chains.items()}
         self.rd_map = None
         self.frames_out = 0
         self.errors = []
@@ -114,11 +121,11 @@ class LiveSession:
         """Compile (or load from numba's cache) the chains' kernels and run the network once, before any frame."""
         from pose.data import Clouds
 
-        for chain in self.chains.values():
-            st = chain.settings
-            shape = (st.n_loops, st.n_tx, st.n_rx, st.n_samples) + ((2,) if st.complex_adc else ())
-            chain(np.zeros(shape, np.int16))
-            chain.reset()
+        for radar, loop in self.loops.items():
+            loop.warm_up()
+            reference = self.source.reference_frames(radar)  # a replayed capture: calibDcRangeSig from its start
+            if reference is not None:
+                loop.calibrate(reference)
         empty = Clouds(np.zeros((0, 5), np.float32), np.array([0, 0]))
         self.predict(self.model.encoder.encode_clouds(empty, empty))
         reset = getattr(self.predict, "reset", None)
@@ -188,15 +195,15 @@ class LiveSession:
         q_in = self.queues[f"in_{radar}"]
         out = self.queues["assoc"]
         meter = self.meters["chain_r1" if radar == "R-1" else "chain_r2"]
-        chain = self.chains.get(radar)
+        loop = self.loops.get(radar)
         mount = self.source.mountings[radar]
         while True:
             fr = q_in.get()
             t0 = time.perf_counter()
             if fr.adc is not None:
-                cloud = chain(fr.adc, frame=fr.frame, timestamp_s=fr.timestamp_s)
+                cloud = loop.step(fr.adc, fr.frame, fr.timestamp_s)
                 if radar == "R-1":
-                    self.rd_map = rd_map_u8(chain.detection_matrix())
+                    self.rd_map = rd_map_u8(loop.chain.detection_matrix())
             else:
                 cloud = fr.cloud
                 if not self.source.world and len(cloud):

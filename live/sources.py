@@ -156,6 +156,11 @@ class Source:
     def _run(self, emit) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def reference_frames(self, radar: str):
+        """The ADC frames a radar's calibDcRangeSig averages when they are known before the stream starts
+        (the start of a replayed capture), else None: the chain then calibrates on the frames as they come."""
+        return None
+
     def stop(self) -> None:
         self._stop.set()
         for t in self._threads:
@@ -586,6 +591,12 @@ class ReplaySource(Source):
             if not self._streams.get(radar):
                 raise CaptureError(f"{p}: no frames of {radar} to replay")
         self.stats = {"frames_sent": 0, **{f"frames_{r}": len(s) for r, s in self._streams.items()}}
+
+    def reference_frames(self, radar: str):
+        """The first ADC frames of a replayed capture (what ``fmcw process`` calibrates calibDcRangeSig from)."""
+        if not self.raw:
+            return None
+        return (obj[k] for kind, k, _t, obj in self._streams.get(radar, ()) if kind == "adc")
 
     def _sidecar_mountings(self, side) -> dict:
         out = dict(self.mountings)

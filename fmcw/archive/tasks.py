@@ -20,7 +20,6 @@ the one place to change when point files get a common provenance record.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -212,21 +211,14 @@ def process_task(task: ArchiveTask):
     """
     from .parquet import points_table
 
+    from ..chain import FrameLoop, process_frames
+
     cfg = _config(task)
     chain = _cached_chain(task, cfg)
-    period = cfg.frame_period_s
-    clouds = []
-    damaged = 0
+    loop = FrameLoop(chain)
     with _open(task, cfg) as cap:
-        s = chain.settings
-        if s.dc_bins is not None and task.frame_start > 0:
-            # calibDcRangeSig averages the first frames of the capture: calibrate as fmcw process would
-            for k in range(min(task.frame_start, math.ceil(s.dc_n_average / s.n_loops))):
-                chain(cap.frame(k).adc, frame=k, timestamp_s=k * period)
-        for k in range(task.frame_start, task.frame_stop):
-            f = cap.frame(k)
-            damaged += not f.complete
-            clouds.append(chain(f.adc, frame=k, timestamp_s=k * period))
+        clouds = [f.cloud for f in process_frames(cap, chain, range(task.frame_start, task.frame_stop), loop=loop)]
+    damaged = loop.damaged
     partition = {"frame_start": task.frame_start, "frame_stop": task.frame_stop, "damaged_frames": damaged,
                  "n_points": int(sum(len(c) for c in clouds))}
     table = points_table(task.capture_id, clouds, start_utc_s=task.start_utc_s, capture_json=task.metadata_json,

@@ -274,6 +274,7 @@ def _export(args) -> int:
     import numpy as np
 
     from ..capture import adc_to_complex64, write_capture_profile
+    from ..chain import FrameLoop, process_frames
     from ..errors import CaptureError
 
     if args.flat and args.frames is not None:
@@ -312,18 +313,16 @@ def _export(args) -> int:
                         f"({cap.trailing_bytes} bytes of a partial frame)")
                 raise ParameterError(f"{args.file}: {what}; nothing written to {args.output}")
             cap.check_export(len(frames), output=args.output, allow_partial=args.allow_partial)
-            damaged = 0
+            loop = FrameLoop(None, frame_period_s=prof.config.frame_period_s)  # frames read, not processed
             with _NpyWriter(args.output, shape, np.complex64) as out, \
                     progress_bar(len(frames), "frame", args.quiet) as bar:
-                for k in frames:
-                    f = cap.frame(k, allow_partial=args.allow_partial)
+                for f in process_frames(cap, None, frames, allow_partial=args.allow_partial, loop=loop):
                     for part in np.array_split(f.adc, min(lay.n_loops, 1 + (f.adc.nbytes >> 23))):  # ~8 MiB
                         out.write(adc_to_complex64(part, complex_adc=lay.complex_adc))
-                    damaged += not f.complete
                     bar.update(1)
             notes = []
-            if damaged:
-                notes.append(f"{damaged} frame(s) with lost data, zero-filled")
+            if loop.damaged:
+                notes.append(f"{loop.damaged} frame(s) with lost data, zero-filled")
             if cap.trailing_bytes and not args.allow_partial:
                 notes.append(f"truncated last frame ({cap.trailing_bytes} bytes) not exported")
             note = ("; " + "; ".join(notes)) if notes else ""

@@ -160,11 +160,12 @@ def _mounting(args):
 
 
 def _process(args) -> int:
+    from ..chain import FrameLoop, process_frames
     from ..pointcloud import save_npz
     from ..provenance import chain_provenance
     from .capture_cmd import parse_frames
 
-    cfg, chain, cap = _setup(args)
+    _cfg, chain, cap = _setup(args)
     provenance = chain_provenance(chain, source=args.capture, producer="fmcw process")
     with cap:
         if args.json_lines:
@@ -173,21 +174,16 @@ def _process(args) -> int:
         if not len(frames):
             raise ParameterError(f"--frames = {args.frames!r} selects none of the {cap.n_complete_frames} complete "
                                  f"frames of {args.capture}")
-        period = cfg.frame_period_s
         clouds = []
-        damaged = 0
-        n_points = 0
+        loop = FrameLoop(chain)
         with progress_bar(len(frames), "frame", args.quiet or args.json_lines) as bar:
-            for k in frames:
-                f = cap.frame(k)
-                damaged += not f.complete
-                cloud = chain(f.adc, frame=k, timestamp_s=k * period)
-                n_points += len(cloud)
+            for f in process_frames(cap, chain, frames, loop=loop):
                 if args.json_lines:
-                    sys.stdout.write(json.dumps(cloud.to_json_dict()) + "\n")
+                    sys.stdout.write(json.dumps(f.cloud.to_json_dict()) + "\n")
                 else:
-                    clouds.append(cloud)
+                    clouds.append(f.cloud)
                 bar.update(1)
+        damaged, n_points = loop.damaged, loop.n_points
         if not frames:
             raise ParameterError(f"{args.capture}: no complete frame to process"
                                  + (f" in --frames {args.frames}" if args.frames else "")

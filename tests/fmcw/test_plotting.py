@@ -108,7 +108,9 @@ def test_plot_capture_frame_draws_each_kind_and_refuses_a_missing_frame(tmp_path
         for kind in CAPTURE_KINDS:
             out = tmp_path / f"{kind}.png"
             done = plot_capture_frame(cap, chain, out, frame=-1, kind=kind)
+            cloud = done.pop("cloud")
             assert done == {"output": str(out), "frame": 1, "kind": kind, "n_points": 1}  # the one target
+            assert cloud.frame == 1 and len(cloud) == 1
             assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         with pytest.raises(ParameterError, match=r"--frame = 2 is outside the allowed range \[-2, 1\]"):
             plot_capture_frame(cap, chain, tmp_path / "no.png", frame=2)
