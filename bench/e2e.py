@@ -7,7 +7,7 @@ images (``encode``) and the network at batch 1 (``model``). Frames: a
 simulated person seen by the paper's two radars (default the packaged
 mm-Pose AWR1642 profile), computed once and cycled.
 
-The inference backends of :mod:`live.inference` (torch eager, TorchScript,
+The inference backends of :mod:`pose.inference` (torch eager, TorchScript,
 int8, the low-rank network, ONNX Runtime at one thread) are measured side by
 side on the encoded frames; the end-to-end run uses the fastest whose
 predictions stay within ``--tolerance-cm`` of fp32 (what ``fmcw live
@@ -22,7 +22,7 @@ OpenMP (torch at one thread), unless ``--in-process``.
 
 The causal temporal model (``fmcw pose train --model temporal``) is timed
 the same way, on the same frames, as ``temporal``: its rolling window (one
-new frame per call, :class:`live.inference.RollingWindow`) in place of the
+new frame per call, :class:`pose.inference.RollingWindow`) in place of the
 1-frame network, with the faster of its backends within tolerance. Its model
 is ``--temporal-model`` (a checkpoint), else an untrained default
 ``TemporalNet`` of ``--window`` frames; ``--no-temporal`` leaves it out.
@@ -101,7 +101,7 @@ def _stats_ms(seconds) -> dict:
 
 def _temporal(cfg, model, xs, sim, frames, backend_repeat, tolerance_cm, path, window, main=None) -> dict:
     """The e2e loop with the temporal model's rolling window: its backends, the chosen one, model and e2e times."""
-    from live.inference import choose_backend, compare_backends
+    from pose.inference import choose_backend, compare_backends
 
     if main is not None:  # --model is temporal: the main run is this one
         return {"model": path, "window": int(model.window), "backend": main["backend"], "backends": main["backends"],
@@ -186,7 +186,7 @@ def _throughput_worker(cfg_path, model_path, backend, n, scene_frames, seed):
     import torch
 
     from fmcw.config import load_config
-    from live.inference import build_backend
+    from pose.inference import build_backend
 
     torch.set_num_threads(1)
     cfg = load_config(cfg_path)
@@ -208,7 +208,7 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
 
     from fmcw.config import load_config
     from fmcw.errors import ParameterError
-    from live.inference import build_backend, choose_backend, compare_backends
+    from pose.inference import build_backend, choose_backend, compare_backends
     from live.pipeline import cloud_xyzp
     from pose.data import Clouds
 

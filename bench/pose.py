@@ -1,40 +1,7 @@
 """mm-Pose network inference latency on one CPU thread (eager, TorchScript, torch.compile, int8).
 
-Variants of the same trained network:
-
-``eager``
-    the module in eval mode under ``torch.inference_mode``;
-``torchscript``
-    ``torch.jit.trace`` + ``torch.jit.freeze`` + ``optimize_for_inference``;
-``compile``
-    ``torch.compile`` (inductor; needs a C++ compiler, skipped with the error otherwise);
-``int8``
-    dynamic int8 quantisation of the linear layers
-    (``torch.ao.quantization.quantize_dynamic``), weights int8, activations
-    quantised per batch;
-``int8_torchscript``
-    the int8 model traced and frozen;
-``lowrank<R>_int8_torchscript`` (e.g. ``lowrank128_int8_torchscript``)
-    the first dense layer (32768 × 512 weights, 64 MiB in float32, which
-    no cache of this machine holds) replaced by its rank-R truncated SVD
-    (two linear layers, ``32768 × R`` and ``R × 512``), then int8 linear
-    layers, traced and frozen: an approximation of the trained network,
-    not the same arithmetic, so its accuracy cost is what to look at;
-``lowrank<R>_conv<C>_int8_torchscript`` (e.g. ``lowrank64_conv16_int8_torchscript``)
-    as above, and each branch's last (64-channel) convolution replaced by
-    the rank-C SVD of its weight (:func:`pose.compress.compress_mmpose`
-    without calibration data): the latency of the compressed network, with
-    the weight-SVD's accuracy (``--compressed`` gives the calibrated one);
-``fused_int8_torchscript``
-    the two branches' convolutions merged into grouped convolutions (one
-    call per layer for both images; the same arithmetic), channels-last,
-    int8 linear layers, traced and frozen;
-``compressed``, ``compressed_int8_torchscript``
-    the low-rank network given with ``--compressed`` (``fmcw pose compress``
-    of ``--model``: factorised first dense layer and 64-channel
-    convolutions, calibrated and fine-tuned on training data), in eager
-    mode, and with int8 linear layers, traced and frozen. Included in the
-    default variants when ``--compressed`` is given.
+Variants of the same trained network: :data:`pose.inference.DEFAULT_VARIANTS` and the others of
+:func:`pose.inference.build_variant` (its module docstring lists them).
 
 Temporal model (``temporal`` in the result; ``--temporal-model`` or the
 ``--model`` checkpoint when it is one, else untrained weights of the default
@@ -55,19 +22,13 @@ difference against eager on random inputs) is reported instead.
 
 from __future__ import annotations
 
-import re
 import time
-import warnings
 
 import numpy as np
 
-__all__ = ["add_arguments", "run", "format_result", "build_variant", "DEFAULT_VARIANTS"]
+from pose.inference import DEFAULT_VARIANTS, build_variants, time_calls
 
-DEFAULT_VARIANTS = ("eager", "torchscript", "compile", "int8", "int8_torchscript", "fused_int8_torchscript",
-                    "lowrank128_int8_torchscript", "lowrank64_int8_torchscript", "lowrank64_conv16_int8_torchscript")
-
-#: ``lowrank<D>[_conv<C>]_int8_torchscript``: weight-SVD ranks of the first dense layer and the last convolutions.
-_LOWRANK = re.compile(r"lowrank(?P<dense>\d+)(?:_conv(?P<conv>\d+))?_int8_torchscript")
+__all__ = ["add_arguments", "run", "format_result"]
 
 
 def add_arguments(parser) -> None:
@@ -93,13 +54,7 @@ def add_arguments(parser) -> None:
 
 
 def _time_batch1(fn, x, warmup, repeat):
-    for _ in range(warmup):
-        fn(x)
-    ts = np.empty(repeat)
-    for i in range(repeat):
-        t0 = time.perf_counter()
-        fn(x)
-        ts[i] = time.perf_counter() - t0
+    ts = time_calls(fn, x, warmup, repeat)
     return float(np.median(ts) * 1e3), float(np.percentile(ts, 99) * 1e3)
 
 
@@ -109,100 +64,6 @@ def _throughput(fn, xb, n=3):
     for _ in range(n):
         fn(xb)
     return float(n * xb.shape[0] / (time.perf_counter() - t0))
-
-
-class _FusedBranches:
-    """Build an nn.Module equal to an MmPoseNet in eval mode, with both branches as grouped convolutions."""
-
-    @staticmethod
-    def build(net):
-        import torch
-        from torch import nn
-
-        class Fused(nn.Module):
-            def __init__(self):
-                super().__init__()
-                layers = []
-                convs_a = [m for m in net.branch_xy if isinstance(m, nn.Conv2d)]
-                convs_b = [m for m in net.branch_xz if isinstance(m, nn.Conv2d)]
-                for a, b in zip(convs_a, convs_b):
-                    c = nn.Conv2d(2 * a.in_channels, 2 * a.out_channels, a.kernel_size, padding=a.padding, groups=2)
-                    with torch.no_grad():
-                        c.weight.copy_(torch.cat([a.weight, b.weight]))
-                        c.bias.copy_(torch.cat([a.bias, b.bias]))
-                    layers += [c, nn.ReLU()]  # dropout is the identity in eval mode
-                self.conv = nn.Sequential(*layers)
-                self.head = copy.deepcopy(net.head)
-                self.register_buffer("mean", net.target_mean.clone())
-                self.register_buffer("scale", net.target_scale.clone())
-
-            def forward(self, x):
-                x = x.flatten(1, 2).contiguous(memory_format=torch.channels_last)
-                z = self.head(self.conv(x).contiguous().flatten(1))
-                return (z * self.scale + self.mean).reshape(x.shape[0], -1, 3)
-
-        import copy
-
-        return Fused().eval().to(memory_format=torch.channels_last)
-
-
-def _variants(net, example, names, compressed=None):
-    out = {}
-    for name in names:
-        try:
-            with warnings.catch_warnings():  # torch.jit and torch.ao announce their deprecation
-                warnings.simplefilter("ignore")
-                out[name] = build_variant(name, net, example, compressed)
-        except Exception as exc:  # noqa: BLE001 - a variant that cannot be built is reported, not fatal
-            out[name] = exc
-    return out
-
-
-def build_variant(name, net, example, compressed=None):
-    """The variant ``name`` (see the module docstring) of ``net`` (an eval-mode MmPoseNet).
-
-    Traced on ``example`` (a ``(1, 2, 3, N, N)`` input) where it is traced; the
-    inference backends of :mod:`live.inference` are built here too.
-    """
-    import torch
-    from torch.ao.quantization import quantize_dynamic
-
-    def int8(module):
-        return quantize_dynamic(module, {torch.nn.Linear}, dtype=torch.qint8)
-
-    def frozen(module):
-        with torch.no_grad():
-            return torch.jit.freeze(torch.jit.trace(module, example).eval())
-
-    if name == "eager":
-        return net
-    if name == "torchscript":
-        return torch.jit.optimize_for_inference(frozen(net))
-    if name == "compile":
-        fn = torch.compile(net, dynamic=False)
-        fn(example)  # compile now, so that errors surface here
-        return fn
-    if name == "int8":
-        return int8(net)
-    if name == "int8_torchscript":
-        return frozen(int8(net))
-    if name.startswith("compressed"):
-        if compressed is None:
-            raise ValueError(f"variant {name!r} needs --compressed MODEL.pt")
-        if name == "compressed":
-            return compressed
-        if name == "compressed_int8_torchscript":
-            return frozen(int8(compressed))
-    if name == "fused_int8_torchscript":
-        return frozen(int8(_FusedBranches.build(net)))
-    m = _LOWRANK.fullmatch(name)
-    if m:
-        from pose.compress import compress_mmpose
-
-        conv = int(m.group("conv") or 0)
-        small = compress_mmpose(net, dense_rank=int(m.group("dense")), conv_ranks=(0, 0, conv) if conv else ())
-        return frozen(int8(small))
-    raise ValueError(f"unknown variant {name!r}")
 
 
 def _temporal_latency(net, warmup: int, repeat: int) -> dict:
@@ -287,7 +148,7 @@ def run(args) -> dict:
             names = list(DEFAULT_VARIANTS) + (["compressed", "compressed_int8_torchscript"] if compressed else [])
         else:
             names = [n.strip() for n in str(args.variants).split(",") if n.strip()]
-        built = _variants(copy.deepcopy(net), x1, names, compressed)
+        built = build_variants(copy.deepcopy(net), x1, names, compressed)
         results = {}
         ref_out = None
         ref_mae = None

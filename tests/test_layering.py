@@ -31,9 +31,8 @@ PACKAGES = ("fmcw", "pose", "hw", "bench", "live")
 #: Imports that ``fmcw`` keeps out of module level (top-level module names).
 HEAVY = ("torch", "serial", "aiohttp", "dask", "distributed")
 #: The other packages that a package's library modules may import (its command line may import anything).
-#: live -> bench is bench.pose.build_variant, the torch variants of a model that live's inference backends are.
 MAY_IMPORT = {"fmcw": (), "pose": ("fmcw",), "hw": ("fmcw",), "bench": ("fmcw", "pose", "hw", "live"),
-              "live": ("fmcw", "pose", "hw", "bench")}
+              "live": ("fmcw", "pose", "hw")}
 #: Parts of fmcw that fmcw.dsp, the numerical steps, never imports.
 DSP_NEVER = ("capture", "chain", "simulate", "datasets", "cli", "reference", "plotting")
 
@@ -182,10 +181,11 @@ def test_import_rules(package):
     ("from .cli import main\n", "fmcw.chain", "imports command-line module"),
     ("from fmcw import cli\n", "bench.chain", "imports command-line module"),
     ("import hw.cli\n", "live.sources", "imports command-line module"),
-    ("import importlib\nimportlib.import_module('bench.cli')\n", "live.sources", "imports command-line module"),
+    ("import importlib\nimportlib.import_module('pose.cli')\n", "live.sources", "imports command-line module"),
     ("from pose.data import _LOADERS\n", "bench.pose", "imports private"),
     ("from pose.encode import ImageEncoder\n", "fmcw.plotting", "fmcw may import only ()"),
     ("import live.pipeline\n", "hw.emulator", "hw may import only ('fmcw',)"),
+    ("from bench.pose import run\n", "live.inference", "live may import only ('fmcw', 'pose', 'hw')"),
     ("from ..capture import open_capture\n", "fmcw.dsp.cfar", "fmcw.dsp never imports fmcw.capture"),
     ("from fmcw.dsp._fft import LANES\n", "pose.encode", "imports private"),
     ("import pose.data.recorded as r\nr._read(1)\n", "live.sources", "uses private"),
