@@ -23,8 +23,14 @@ def test_the_default_is_the_papers_rcs_value():
 def test_every_loader_defaults_to_it():
     from live.pipeline import LiveSession, cloud_xyzp
 
-    for fn in (load_points, load_recording, Clouds.from_pointclouds, cloud_xyzp, LiveSession.__init__):
+    from fmcw.provenance import pose_power_field
+
+    for fn in (load_points, load_recording, Clouds.from_pointclouds, cloud_xyzp):
         assert inspect.signature(fn).parameters["power_field"].default == DEFAULT_POWER_FIELD, fn
+    # the live session takes the model's own field (its provenance), the default when the model does not say
+    assert inspect.signature(LiveSession.__init__).parameters["power_field"].default is None
+    assert pose_power_field(None) == pose_power_field({"power_field": None}) == DEFAULT_POWER_FIELD
+    assert pose_power_field({"power_field": "snr_db"}) == "snr_db"
 
 
 def test_loaders_read_the_default_field(tmp_path):
