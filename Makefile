@@ -12,7 +12,7 @@ export NUMBA_CACHE_DIR ?= $(abspath .numba_cache)
 export MPLBACKEND ?= Agg
 DEMO := demo_out
 
-.PHONY: test demo bench install clean
+.PHONY: test check demo bench install clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,10 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# The quick loop (under 2 minutes): everything but the tests marked slow (tests/conftest.py SLOW).
+check: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
 
 # The main job end to end: a simulated two-radar capture of a person (the
 # paper's set-up) through the radar chain to point clouds and pictures, then

@@ -12,6 +12,45 @@ from pathlib import Path
 
 import pytest
 
+#: The slowest tests (several seconds each on the 2-core development VM): marked ``slow`` here, in one place, so
+#: that ``make check`` (``pytest -m "not slow"``) is a quick loop while ``make test`` still runs everything. A
+#: test may also carry ``@pytest.mark.slow`` itself. An entry is a test file, or a test in it (``file::name``,
+#: every parametrisation); an entry that names no test of a collected file is an error, so the list cannot rot.
+SLOW = (
+    "tests/live/test_live_memory.py::test_rss_flat_over_long_fast_replay",
+    "tests/live/test_live_browser.py",
+    "tests/live/test_live_pipeline.py::test_cli_live_bad_input_exits_2",
+    "tests/live/test_live_pipeline.py::test_cli_live_runs_and_exits_zero",
+    "tests/live/test_live_temporal.py::test_cli_live_with_a_temporal_checkpoint",
+    "tests/bench/test_bench_pose.py",
+    "tests/fuzz/test_fuzz_captures.py",
+    "tests/fuzz/test_fuzz_checkpoints.py::test_fuzz_checkpoints",
+    "tests/fuzz/test_harness.py::test_timeout_stops_a_hang",
+    "tests/pose/test_nlp_cli.py::test_cli_train_and_evaluate",
+    "tests/pose/test_pose_temporal.py::test_overfits_64_real_mars_frames_well_below_the_mean_pose",
+    "tests/pose/test_pose_temporal.py::test_cli_train_evaluate_predict_compress",
+    "tests/pose/test_pose_cli.py::test_train_evaluate_predict",
+    "tests/hw/test_emulator_chain.py::test_emulate_board_cli",
+)
+
+
+def _is_slow(nodeid: str, entry: str) -> bool:
+    return nodeid == entry or nodeid.startswith(entry + "::") or nodeid.startswith(entry + "[")
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m and -k deselect: every collected test is here
+def pytest_collection_modifyitems(config, items):
+    files = {item.nodeid.split("::")[0] for item in items}
+    used = set()
+    for item in items:
+        for entry in SLOW:
+            if _is_slow(item.nodeid, entry):
+                item.add_marker(pytest.mark.slow)
+                used.add(entry)
+    stale = [e for e in SLOW if e.split("::")[0] in files and e not in used]
+    if stale and not any("::" in str(a) for a in config.args):  # (a run of single tests collects only those)
+        raise pytest.UsageError(f"tests/conftest.py SLOW names tests that do not exist: {stale}")
+
 @pytest.fixture(scope="session")
 def raw_capture_cfg():
     """The :class:`fmcw.config.RadarConfig` of the real raw xWR16xx capture: the packaged profile that the

@@ -251,7 +251,7 @@ def test_batch_equals_frames_and_complex_input(cfg, chain, scene_adc):
     assert clouds[1].frame == 6 and clouds[1].timestamp_s == pytest.approx(2.0 + cfg.frame_period_s)
     cube = (scene_adc[..., 0] + 1j * scene_adc[..., 1]).astype(np.complex64)
     assert_same_cloud(chain(cube, 5, 2.0), clouds[0])
-    assert set(chain.timings) == set(STAGES) and all(v >= 0 for v in chain.timings.values())
+    assert set(chain.timings) == set(STAGES) and all(v > 0 for v in chain.timings.values())
 
 
 def test_bad_input_is_refused(chain):

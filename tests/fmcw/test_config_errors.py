@@ -278,20 +278,25 @@ def test_very_long_fields():
 
 def test_every_truncation_of_a_real_profile_is_an_error_or_a_config():
     text = RadarConfig.default().to_text()
-    for cut in range(0, len(text), 7):
+    parsed = refused = 0
+    for cut in list(range(0, len(text), 7)) + [len(text)]:
         try:
-            RadarConfig.from_text(text[:cut], warn=False)
+            cfg = RadarConfig.from_text(text[:cut], warn=False)
         except ConfigError:
-            pass
+            refused += 1
+            continue
+        parsed += 1
+        # what a cut text gives is a whole profile: it writes itself out and reads back the same
+        again = RadarConfig.from_text(cfg.to_text(), warn=False)
+        assert again.to_text() == cfg.to_text() and again.frame_bytes == cfg.frame_bytes > 0, cut
+    assert refused > 0 and parsed > 0  # the empty text is refused, the whole text is read
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.binary(max_size=400))
 def test_garbage_bytes_give_config_error(data):
-    try:
+    with pytest.raises(ConfigError):  # 400 random bytes are never a whole chirp profile
         RadarConfig.from_text(data, warn=False)
-    except ConfigError:
-        pass
 
 
 @settings(max_examples=300, deadline=None)

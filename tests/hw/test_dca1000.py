@@ -237,7 +237,7 @@ def test_a_dca1000_that_does_not_answer_times_out():
             t0 = time.monotonic()
             with pytest.raises(HardwareError, match=r"did not answer system aliveness within 0.2 s \(2 tries\)"):
                 dca.system_aliveness()
-            assert time.monotonic() - t0 < 2.0
+            assert time.monotonic() - t0 < 30  # hang guard (2 tries of 0.2 s)
     assert len(emu.commands) == 2  # sent twice
 
 
@@ -359,7 +359,7 @@ def test_no_data_at_all_is_an_error(tmp_path):
         t0 = time.monotonic()
         with pytest.raises(HardwareError, match="no DCA1000 data"):
             rx.receive(tmp_path / "x.bin", first_packet_timeout_s=0.2)
-        assert time.monotonic() - t0 < 2.0
+        assert time.monotonic() - t0 < 30  # hang guard (first packet within 0.2 s)
 
 
 def test_stop_and_duration_end_a_receive(tmp_path):

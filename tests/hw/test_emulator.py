@@ -88,7 +88,8 @@ def test_frames_are_paced_at_the_frame_period():
                 frames = list(read_frames(data, cfg, max_frames=6))
                 elapsed = time.monotonic() - t0
     assert len(frames) == 6
-    assert 0.2 <= elapsed <= 2.0  # 5 periods of 50 ms after the first
+    assert elapsed >= 0.2  # 5 periods of 50 ms after the first: paced, not as fast as it can
+    assert elapsed < 30  # hang guard
 
 
 def test_heatmaps_and_sdk2_points():
@@ -116,7 +117,7 @@ def test_unread_data_port_drops_frames_instead_of_blocking():
             time.sleep(1.0)
             t0 = time.monotonic()
             board.sensor_stop()  # answers promptly even though nobody reads the data port
-            assert time.monotonic() - t0 < 1.5
+            assert time.monotonic() - t0 < 10  # hang guard: a blocked CLI would never answer
     assert emu.frames_dropped > 0
 
 

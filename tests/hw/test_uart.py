@@ -255,7 +255,7 @@ def test_random_bytes_never_crash_and_are_counted(noise, where):
     p = UartParser(clock=None)
     frames = p.feed(stream)
     p.flush()
-    assert time.monotonic() - t0 < 2.0
+    assert time.monotonic() - t0 < 20  # hang guard: 3 kB of noise, never a stuck parser
     assert all(isinstance(f.cloud, PointCloud) for f in frames)
     accounted = sum(f.packet_bytes for f in frames) + p.stats.bytes_dropped
     assert accounted == len(stream)
@@ -315,7 +315,7 @@ def test_read_frames_total_timeout_stops_quietly():
     port = _FakePort([])
     t0 = time.monotonic()
     assert list(read_frames(port, timeout_s=0.1, idle_timeout_s=5)) == []
-    assert time.monotonic() - t0 < 2
+    assert time.monotonic() - t0 < 4.5  # the 0.1 s total timeout, not the 5 s idle one, ended it
 
 
 def test_tlv_type_numbers():

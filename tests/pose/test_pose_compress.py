@@ -124,7 +124,7 @@ def test_compress_cli(tmp_path, capsys, moving_recording):
     head = 32768 * 32 + (32 * 512 + 512) + (512 * 256 + 256) + (256 * 128 + 128) + (128 * 75 + 75)
     assert out["parameters"] == 16998795 and out["parameters_compressed"] == 2 * branch + head
     assert out["conv_ranks"] == [0, 0, 8] and out["dense_rank"] == 32 and out["fine_tune_epochs"] == 1
-    assert out["calibration_rms_change_cm"] >= 0
+    assert 0 < out["calibration_rms_change_cm"] < 100  # rank 32 of 512 changes the outputs, by centimetres
     m = load_checkpoint(small)
     assert m.info["compressed"]["from"] == str(full) and m.net.config.dense_rank == 32
     assert main(["pose", "evaluate", str(small), "--data", str(rec), "--json"]) == 0

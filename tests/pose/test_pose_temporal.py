@@ -206,7 +206,7 @@ def test_cli_train_evaluate_predict_compress(tmp_path, capsys, moving_recording)
     assert main(["pose", "compress", str(model), "--data", str(rec), "--dense-rank", "4", "--conv-ranks", "0,0,8",
                  "--json", "--quiet", "-o", str(small)]) == 0
     res = json.loads(capsys.readouterr().out)
-    assert res["dense_rank"] == 4 and res["conv_ranks"] == [0, 0, 8] and res["calibration_rms_change_cm"] >= 0
+    assert res["dense_rank"] == 4 and res["conv_ranks"] == [0, 0, 8] and 0 < res["calibration_rms_change_cm"] < 100
     c = load_checkpoint(small)
     assert c.kind == "temporal" and c.window == 4 and c.net.config.dense_rank == 4
     assert res["parameters_compressed"] < res["parameters"]
