@@ -36,7 +36,7 @@ import numpy as np
 from .constants import SPEED_OF_LIGHT_MPS
 from .errors import ParameterError
 
-__all__ = ["Board", "Mounting", "BOARDS", "get_board", "SPEED_OF_LIGHT_MPS"]
+__all__ = ["Board", "Mounting", "BOARDS", "board_for_config", "get_board", "SPEED_OF_LIGHT_MPS"]
 
 # SPEED_OF_LIGHT_MPS lives in fmcw.constants; re-exported here for existing callers.
 
@@ -267,3 +267,20 @@ class Mounting:
             "pitch_deg": self.pitch_deg,
             "roll_deg": self.roll_deg,
         }
+
+
+def board_for_config(cfg) -> Board:
+    """The board a profile is for: ``cfg.device`` when it names one, else by band and the TX in use.
+
+    60-64 GHz profiles: IWR6843ISK; 76-81 GHz: AWR1642BOOST with TX1/TX2 only,
+    AWR1843BOOST (the xWR14xx/18xx 3-TX geometry) when TX3 is used.
+    """
+    device = getattr(cfg, "device", None)
+    if device:
+        try:
+            return get_board(device)
+        except ParameterError:
+            pass
+    if cfg.start_frequency_hz < 70e9:
+        return get_board("IWR6843ISK")
+    return get_board("AWR1642BOOST" if max(cfg.tx_order) <= 1 else "AWR1843BOOST")

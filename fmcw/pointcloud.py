@@ -21,6 +21,7 @@ x = R·cos(el)·sin(az), y = R·cos(el)·cos(az), z = R·sin(el).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import zipfile
@@ -208,8 +209,6 @@ def save_npz(path, clouds, *, provenance: dict | None = None) -> None:
     The file is written beside ``path`` and renamed into place, so a failed
     write leaves no partial file and never replaces what was there.
     """
-    from .provenance import NPZ_KEY, encode_provenance
-
     clouds = list(clouds)
     counts = np.array([len(c) for c in clouds], dtype=np.int64)
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
@@ -409,6 +408,46 @@ def read_point_arrays(npz: CheckedNpz, *, prefix: str = "", fields=POINT_FIELDS,
     return out
 
 
+#: The provenance record (:mod:`fmcw.provenance`) as a point file stores it: format name and version, the
+#: NPZ member, the largest text accepted (a profile is at most 1 MiB).
+PROVENANCE_FORMAT = "fmcw-point-provenance"
+PROVENANCE_VERSION = 1
+NPZ_KEY = "provenance"
+MAX_PROVENANCE_BYTES = 4 << 20
+
+
+def encode_provenance(record: dict) -> np.ndarray:
+    """The record as UTF-8 JSON in a 1-D ``uint8`` array (the NPZ member :data:`NPZ_KEY`)."""
+    if not isinstance(record, dict):
+        raise ParameterError(f"provenance must be a dict, got {type(record).__name__}")
+    try:
+        text = json.dumps(record, sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"provenance is not plain JSON data: {exc}") from None
+    return np.frombuffer(text.encode("utf-8"), dtype=np.uint8).copy()
+
+
+def decode_provenance(array, *, what: str = "provenance") -> dict:
+    """The record stored by :func:`encode_provenance`; :class:`CaptureError` naming ``what`` when it is not one."""
+    a = np.asarray(array)
+    if a.dtype.kind == "U" and a.ndim == 0:  # tolerated: the text as a 0-d string array
+        raw = str(a[()]).encode("utf-8")
+    elif a.dtype == np.uint8 and a.ndim == 1:
+        raw = a.tobytes()
+    else:
+        raise CaptureError(f"{what}: expected UTF-8 JSON as a 1-D uint8 array, got dtype {a.dtype} shape {a.shape}")
+    if len(raw) > MAX_PROVENANCE_BYTES:
+        raise CaptureError(f"{what}: {len(raw)} bytes is more than a provenance record holds "
+                           f"({MAX_PROVENANCE_BYTES})")
+    try:
+        record = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise CaptureError(f"{what}: not valid UTF-8 JSON ({str(exc)[:120]})") from None
+    if not isinstance(record, dict) or record.get("format") != PROVENANCE_FORMAT:
+        raise CaptureError(f"{what}: not a point-file provenance record (format != {PROVENANCE_FORMAT!r})")
+    return record
+
+
 def read_provenance(path_or_npz, *, prefix: str = "") -> dict | None:
     """The provenance record of a point file (None for files written before provenance existed)."""
     if isinstance(path_or_npz, CheckedNpz):
@@ -418,8 +457,6 @@ def read_provenance(path_or_npz, *, prefix: str = "") -> dict | None:
 
 
 def _provenance_of(npz, prefix):
-    from .provenance import NPZ_KEY, decode_provenance
-
     key = f"{prefix}{NPZ_KEY}"
     if key not in npz:
         return None

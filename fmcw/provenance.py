@@ -63,7 +63,16 @@ import os
 import numpy as np
 
 from .errors import CaptureError, ParameterError
-from .pointcloud import POWER_FIELDS
+# the record's NPZ form (format, member name, encoding) lives with the point files it is stored in
+from .pointcloud import (
+    MAX_PROVENANCE_BYTES,
+    NPZ_KEY,
+    POWER_FIELDS,
+    PROVENANCE_FORMAT as FORMAT,
+    PROVENANCE_VERSION as VERSION,
+    decode_provenance,
+    encode_provenance,
+)
 
 __all__ = [
     "FORMAT",
@@ -84,17 +93,11 @@ __all__ = [
     "describe_value",
 ]
 
-FORMAT = "fmcw-point-provenance"
-VERSION = 1
-#: Name of the NPZ member holding the record.
-NPZ_KEY = "provenance"
 #: Fields of a pose summary whose mismatch changes what a model sees.
 POSE_FIELDS = ("peak_grouping", "clutter_removal", "mounting", "mounting_r2", "power_field")
 #: Tolerances when comparing mountings.
 MOUNT_POSITION_TOL_M = 0.01
 MOUNT_ANGLE_TOL_DEG = 0.5
-#: Largest provenance text accepted (a profile is at most 1 MiB).
-MAX_PROVENANCE_BYTES = 4 << 20
 
 
 def _version() -> str:
@@ -212,7 +215,7 @@ def onchip_provenance(cfg=None, *, source=None, producer: str = "fmcw board stre
                                     float(a.min_elevation_deg), float(a.max_elevation_deg)]
         if cfg.extended_max_velocity is not None:
             chain["extended_velocity"] = bool(cfg.extended_max_velocity)
-        from .dsp.angle import board_for_config
+        from .boards import board_for_config
 
         try:
             board = board_for_config(cfg).name
@@ -230,38 +233,6 @@ def onchip_provenance(cfg=None, *, source=None, producer: str = "fmcw board stre
         "power_fields": list(power_fields),
         "toolkit_version": _version(),
     }
-
-
-def encode_provenance(record: dict) -> np.ndarray:
-    """The record as UTF-8 JSON in a 1-D ``uint8`` array (the NPZ member :data:`NPZ_KEY`)."""
-    if not isinstance(record, dict):
-        raise ParameterError(f"provenance must be a dict, got {type(record).__name__}")
-    try:
-        text = json.dumps(record, sort_keys=True, allow_nan=False)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"provenance is not plain JSON data: {exc}") from None
-    return np.frombuffer(text.encode("utf-8"), dtype=np.uint8).copy()
-
-
-def decode_provenance(array, *, what: str = "provenance") -> dict:
-    """The record stored by :func:`encode_provenance`; :class:`CaptureError` naming ``what`` when it is not one."""
-    a = np.asarray(array)
-    if a.dtype.kind == "U" and a.ndim == 0:  # tolerated: the text as a 0-d string array
-        raw = str(a[()]).encode("utf-8")
-    elif a.dtype == np.uint8 and a.ndim == 1:
-        raw = a.tobytes()
-    else:
-        raise CaptureError(f"{what}: expected UTF-8 JSON as a 1-D uint8 array, got dtype {a.dtype} shape {a.shape}")
-    if len(raw) > MAX_PROVENANCE_BYTES:
-        raise CaptureError(f"{what}: {len(raw)} bytes is more than a provenance record holds "
-                           f"({MAX_PROVENANCE_BYTES})")
-    try:
-        record = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise CaptureError(f"{what}: not valid UTF-8 JSON ({str(exc)[:120]})") from None
-    if not isinstance(record, dict) or record.get("format") != FORMAT:
-        raise CaptureError(f"{what}: not a point-file provenance record (format != {FORMAT!r})")
-    return record
 
 
 # ------------------------------------------------------------------ pose comparison

@@ -67,7 +67,7 @@ def _board_list(args) -> int:
 def _board_configure(args) -> int:
     from .board import Board
 
-    from fmcw.cli.config_cmd import require_ascii
+    from fmcw.cli.options import require_ascii
 
     cfg = _load_cfg(args.cfg)
     require_ascii(cfg)  # before the port is opened: TI's CLI is ASCII
@@ -129,7 +129,7 @@ def _board_stream(args) -> int:
     check_output_path(args.output, what="-o")  # before streaming, not after
     cfg = _load_cfg(args.cfg) if (args.cfg or args.cli_port) else None
     if cfg is not None and args.cli_port:
-        from fmcw.cli.config_cmd import require_ascii
+        from fmcw.cli.options import require_ascii
 
         require_ascii(cfg)
     board = None

@@ -14,8 +14,9 @@ import pytest
 
 #: The slowest tests (several seconds each on the 2-core development VM): marked ``slow`` here, in one place, so
 #: that ``make check`` (``pytest -m "not slow"``) is a quick loop while ``make test`` still runs everything. A
-#: test may also carry ``@pytest.mark.slow`` itself. An entry is a test file, or a test in it (``file::name``,
-#: every parametrisation); an entry that names no test of a collected file is an error, so the list cannot rot.
+#: test may also carry ``@pytest.mark.slow`` itself. An entry is a test file, a test in it (``file::name``, every
+#: parametrisation) or, ending in ``*``, the tests whose ids start so; an entry that names no test of a collected
+#: file is an error, so the list cannot rot.
 SLOW = (
     "tests/live/test_live_memory.py::test_rss_flat_over_long_fast_replay",
     "tests/live/test_live_browser.py",
@@ -31,10 +32,24 @@ SLOW = (
     "tests/pose/test_pose_temporal.py::test_cli_train_evaluate_predict_compress",
     "tests/pose/test_pose_cli.py::test_train_evaluate_predict",
     "tests/hw/test_emulator_chain.py::test_emulate_board_cli",
+    "tests/fmcw/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[bench-*",
+    "tests/fmcw/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[emulate-board[cfg]-missing]",
+    "tests/fmcw/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[board-configure[cfg]-missing]",
+    "tests/fmcw/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[pose-train[data]-missing]",
+    "tests/fmcw/test_archive.py::test_dask_two_workers_equals_serial",
+    "tests/fmcw/test_archive.py::test_dask_skips_corrupt_capture",
+    "tests/fmcw/test_chain_stages.py::test_public_steps_equal_chain_stages",
+    "tests/fmcw/test_capture_bad.py::test_five_packets_cannot_describe_a_4_gib_stream",
+    "tests/fmcw/test_simulate_signal.py::test_fast_mode_close_to_exact_for_slow_targets",
+    "tests/fmcw/test_atomicio.py::test_ctrl_c_during_capture_export_leaves_a_fifo_target_in_place",
+    "tests/fmcw/test_plotting.py::test_plot_point_file_views_and_gif",
 )
 
 
 def _is_slow(nodeid: str, entry: str) -> bool:
+    """``entry`` names the test ``nodeid`` (a trailing ``*``: every test whose id starts so)."""
+    if entry.endswith("*"):
+        return nodeid.startswith(entry[:-1])
     return nodeid == entry or nodeid.startswith(entry + "::") or nodeid.startswith(entry + "[")
 
 

@@ -12,6 +12,13 @@
 4. The libraries point one way (:data:`MAY_IMPORT`): ``fmcw`` imports none of
    the other packages, ``pose`` and ``hw`` only ``fmcw``; and ``fmcw.dsp``
    touches no capture, chain, simulator, dataset or command line.
+5. No import circle: the graph of every import between the toolkit's modules
+   (at module level or inside a function, ``TYPE_CHECKING`` ones left out) has
+   no cycle.
+6. Inside a package, imports run down the layers of :data:`LAYERS` (a module
+   imports from its own layer or lower ones); the command line of ``pose``,
+   ``hw``, ``bench`` and ``live`` takes from ``fmcw.cli`` only the shared
+   options (``fmcw.cli.options``), never another command module.
 
 The checks read every module once (no imports, no side effects); each
 violation is reported as ``path:line: what``. The last tests feed the
@@ -22,6 +29,7 @@ nothing cannot pass silently.
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -35,6 +43,31 @@ MAY_IMPORT = {"fmcw": (), "pose": ("fmcw",), "hw": ("fmcw",), "bench": ("fmcw", 
               "live": ("fmcw", "pose", "hw")}
 #: Parts of fmcw that fmcw.dsp, the numerical steps, never imports.
 DSP_NEVER = ("capture", "chain", "simulate", "datasets", "cli", "reference", "plotting")
+#: The layers of each package's library, lowest first: a module (or a package and everything below it, by the
+#: longest name that matches) imports only from its own layer or lower ones. Command-line modules sit above all.
+LAYERS = {
+    "fmcw": (("fmcw.constants", "fmcw.errors", "fmcw.limits", "fmcw.untrusted", "fmcw.atomicio", "fmcw.skeleton"),
+             ("fmcw", "fmcw.config", "fmcw.boards", "fmcw.pointcloud", "fmcw.provenance", "fmcw.datasets"),
+             ("fmcw.dsp",),
+             ("fmcw.capture", "fmcw.simulate", "fmcw.chain", "fmcw.reference"),
+             ("fmcw.archive", "fmcw.plotting")),
+    "pose": (("pose.errors", "pose.skeleton", "pose.arguments"),
+             ("pose.nlp", "pose.data"),
+             ("pose.encode", "pose.model"),
+             ("pose", "pose.checkpoint"),
+             ("pose.train", "pose.evaluate"),
+             ("pose.compress", "pose.figures"),
+             ("pose.inference",)),
+    "hw": (("hw.uart", "hw.board", "hw.dca1000.protocol"),
+           ("hw.dca1000.control", "hw.dca1000.receive"),
+           ("hw.dca1000.recorder",),
+           ("hw.dca1000", "hw.discover", "hw.emulator"),
+           ("hw",)),
+    "live": (("live.stages", "live.associate"),
+             ("live.sources", "live.record", "live.inference"),
+             ("live.pipeline", "live.web"),
+             ("live",)),
+}
 
 
 def module_name(path: Path) -> str:
@@ -161,6 +194,105 @@ def _sources():
             yield path
 
 
+def import_graph(sources: dict) -> dict:
+    """``{module: set of modules it imports}`` among the modules of ``sources``.
+
+    ``sources`` maps a module name to ``(source text, is_package)``. Every import counts, at module level or
+    inside a function (a function-level import is a deferred edge, still an edge), except under
+    ``if TYPE_CHECKING:``; ``from pkg import name`` is an edge to ``pkg.name`` when that is a module, else to
+    ``pkg``. Importing a submodule also runs its parent packages, but those implicit edges are not drawn.
+    """
+    graph = {}
+    for module, (source, is_package) in sources.items():
+        tree = ast.parse(source)
+        hidden = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If) and _is_type_checking(node.test)
+                  for n in ast.walk(node) if n is not node}
+        edges = set()
+        for node in ast.walk(tree):
+            if id(node) in hidden:
+                continue
+            if isinstance(node, ast.Import):
+                edges.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = _resolve(module, is_package, node.level, node.module)
+                for a in node.names:
+                    edges.add(f"{base}.{a.name}" if f"{base}.{a.name}" in sources else base)
+        graph[module] = {t for t in edges if t in sources and t != module}
+    return graph
+
+
+def circles(graph: dict) -> list:
+    """The import circles of ``graph``: each strongly connected set of two or more modules, sorted."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]  # Tarjan's algorithm, without recursion
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph.get(child, ())))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                part = []
+                while True:
+                    m = stack.pop()
+                    on_stack.discard(m)
+                    part.append(m)
+                    if m == node:
+                        break
+                if len(part) > 1:
+                    found.append(sorted(part))
+    return sorted(found)
+
+
+def layer_of(module: str):
+    """``(layer index, the name that placed it)`` of a library module in :data:`LAYERS`, or None."""
+    best = None
+    for i, names in enumerate(LAYERS.get(module.split(".")[0], ())):
+        for name in names:
+            if (module == name or module.startswith(name + ".")) and (best is None or len(name) > len(best[1])):
+                best = (i, name)
+    return best
+
+
+def layer_violations(graph: dict) -> list:
+    """Imports that run up the layers of one package, and command modules that take another's."""
+    found = []
+    for module, targets in sorted(graph.items()):
+        for target in sorted(targets):
+            if is_cli(module):
+                if (module.split(".")[0] != "fmcw" and target.startswith("fmcw.cli")
+                        and target != "fmcw.cli.options"):
+                    found.append(f"{module} imports {target}: from fmcw.cli, only fmcw.cli.options is shared")
+                continue
+            if target.split(".")[0] != module.split(".")[0]:
+                continue
+            a, b = layer_of(module), layer_of(target)
+            if a is not None and b is not None and b[0] > a[0]:
+                found.append(f"{module} (layer {a[0]}, {a[1]}) imports {target} from a higher layer ({b[0]}, {b[1]})")
+    return found
+
+
+@functools.lru_cache(maxsize=1)
+def _real_graph() -> dict:
+    return import_graph({module_name(p): (p.read_text(encoding="utf-8"), p.name == "__init__.py")
+                         for p in _sources()})
+
+
 def test_the_packages_are_there():
     found = {p.relative_to(ROOT).parts[0] for p in _sources()}
     assert found == set(PACKAGES)
@@ -212,3 +344,52 @@ def test_the_checker_finds(source, module, what):
 ])
 def test_the_checker_allows(source, module):
     assert violations(source, module, is_package=False) == []
+
+
+def test_no_import_circle():
+    found = circles(_real_graph())
+    assert not found, "import circles: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+def test_imports_run_down_the_layers():
+    graph = _real_graph()
+    unplaced = [m for m in graph if m.split(".")[0] in LAYERS and not is_cli(m) and layer_of(m) is None]
+    assert not unplaced, f"modules in no layer of LAYERS: {unplaced}"
+    found = layer_violations(graph)
+    assert not found, "\n".join(found)
+
+
+def _graph(**modules):
+    """A graph of small sources: keyword ``a__b`` is module ``a.b`` (``__init__``: a package)."""
+    sources = {}
+    for key, text in modules.items():
+        name = key.replace("__init__", "").replace("__", ".").rstrip(".")
+        sources[name] = (text, key.endswith("__init__"))
+    return import_graph(sources)
+
+
+def test_the_circle_checker_finds_a_small_circle():
+    # two modules, one edge deferred into a function: still a circle
+    g = _graph(p__a="from p.b import f\n", p__b="def g():\n    from .a import h\n")
+    assert circles(g) == [["p.a", "p.b"]]
+    # three modules around, beside one outside the circle; `from p import c` is an edge to the module p.c
+    g = _graph(p__init__="", p__a="import p.b\n", p__b="from p import c\n", p__c="from .a import x\n",
+               p__d="import p.a\n")
+    assert circles(g) == [["p.a", "p.b", "p.c"]]
+
+
+def test_the_circle_checker_allows_a_chain_and_type_checking_imports():
+    g = _graph(p__a="import p.b\n", p__b="import p.c\n",
+               p__c="from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from p.a import A\n")
+    assert g == {"p.a": {"p.b"}, "p.b": {"p.c"}, "p.c": set()} and circles(g) == []
+
+
+def test_the_layer_checker_finds_an_import_up_the_layers():
+    g = _graph(fmcw__provenance="from .dsp.angle import f\n", fmcw__dsp__angle="from ..boards import g\n",
+               fmcw__boards="", hw__cli="from fmcw.cli.config_cmd import require_ascii\n",
+               fmcw__cli__config_cmd="", pose__cli="from fmcw.cli.options import add_limit_options\n",
+               fmcw__cli__options="")
+    found = layer_violations(g)
+    assert len(found) == 2, found
+    assert "fmcw.provenance (layer 1, fmcw.provenance) imports fmcw.dsp.angle from a higher layer" in found[0]
+    assert "hw.cli imports fmcw.cli.config_cmd" in found[1]

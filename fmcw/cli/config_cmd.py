@@ -12,6 +12,7 @@ import json
 import sys
 
 from .options import PROFILE_LIMITS, add_limit_options
+from .options import require_ascii  # shared with hw.cli (sending a profile to a board)
 
 __all__ = ["register", "format_table", "require_ascii"]
 
@@ -75,24 +76,6 @@ def format_table(summary: dict, indent: str = "") -> str:
         text = _cell(summary[key], scale, fmt)
         lines.append(f"{indent}{label:<{width}}  {text} {unit}".rstrip())
     return "\n".join(lines)
-
-
-def require_ascii(cfg) -> None:
-    """Refuse a profile with a non-ASCII token: TI's mmWave CLI reads ASCII only.
-
-    Raises
-    ------
-    ConfigError
-        Naming the file, the line, the command and the token.
-    """
-    from ..errors import ConfigError
-
-    for command in cfg.commands:
-        line = command.to_line()
-        if not line.isascii():
-            bad = next(t for t in line.split() if not t.isascii())
-            raise ConfigError(f"token {bad!r} is not ASCII; TI's mmWave CLI reads ASCII only",
-                              source=cfg.source, line=command.line, command=command.name)
 
 
 def _ascii_comment(line: str) -> str:

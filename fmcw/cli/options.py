@@ -13,7 +13,7 @@ import sys
 
 from ..limits import DEFAULT_LIMITS, MIB, Limits
 
-__all__ = ["add_limit_options", "limits_from_args", "progress_bar", "LIMIT_OPTION_NAMES", "PROFILE_LIMITS",
+__all__ = ["require_ascii", "add_limit_options", "limits_from_args", "progress_bar", "LIMIT_OPTION_NAMES", "PROFILE_LIMITS",
            "CAPTURE_LIMITS"]
 
 #: Limits field -> (option, dest, scale from the option's unit to the field's, help).
@@ -61,3 +61,21 @@ def progress_bar(total, unit, quiet):
     from tqdm import tqdm
 
     return tqdm(total=total, unit=unit, file=sys.stderr, disable=True if quiet else None, leave=False)
+
+
+def require_ascii(cfg) -> None:
+    """Refuse a profile with a non-ASCII token: TI's mmWave CLI reads ASCII only.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the line, the command and the token.
+    """
+    from ..errors import ConfigError
+
+    for command in cfg.commands:
+        line = command.to_line()
+        if not line.isascii():
+            bad = next(t for t in line.split() if not t.isascii())
+            raise ConfigError(f"token {bad!r} is not ASCII; TI's mmWave CLI reads ASCII only",
+                              source=cfg.source, line=command.line, command=command.name)

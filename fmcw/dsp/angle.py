@@ -41,29 +41,12 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..boards import Board, get_board
+from ..boards import Board, board_for_config, get_board  # noqa: F401 - board_for_config: re-exported
 from ..errors import ParameterError
 from .mimo import _velocity_hypotheses, tdm_slot_of_virtual
 from .peaks import _parabola
 
 __all__ = ["VirtualArray", "AngleParams", "angle_params", "angle_spectrum", "estimate_angles", "board_for_config"]
-
-
-def board_for_config(cfg) -> Board:
-    """The board a profile is for: ``cfg.device`` when it names one, else by band and the TX in use.
-
-    60-64 GHz profiles: IWR6843ISK; 76-81 GHz: AWR1642BOOST with TX1/TX2 only,
-    AWR1843BOOST (the xWR14xx/18xx 3-TX geometry) when TX3 is used.
-    """
-    device = getattr(cfg, "device", None)
-    if device:
-        try:
-            return get_board(device)
-        except ParameterError:
-            pass
-    if cfg.start_frequency_hz < 70e9:
-        return get_board("IWR6843ISK")
-    return get_board("AWR1642BOOST" if max(cfg.tx_order) <= 1 else "AWR1843BOOST")
 
 
 @dataclass(frozen=True, eq=False)

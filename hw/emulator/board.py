@@ -34,7 +34,7 @@ from fmcw.errors import ConfigError, FmcwError, ParameterError
 from fmcw.pointcloud import PointCloud
 from fmcw.simulate import point_target
 
-from .. import uart
+from ..uart import ProcessingStats, TemperatureReport, build_packet, q9_to_db
 from ..board import PROMPT, config_lines
 from .scenes import DEFAULT_SCATTERERS, SceneFrames, resolve_scene, scene_points
 
@@ -52,7 +52,7 @@ _KNOWN = {
 }
 
 #: dB of one step of the demo's Q9 log2 magnitudes.
-_DB_PER_Q9 = float(uart.q9_to_db(1.0))
+_DB_PER_Q9 = float(q9_to_db(1.0))
 
 _VERSION_TEXT = (
     "Platform                : xWR16xx\r\n"
@@ -191,7 +191,7 @@ class SimulatedRadar:
 
 
 def processing_stats(cfg, timings: dict, *, frame_period_s: float | None = None,
-                     transmit_s: float = 0.0) -> "uart.ProcessingStats":
+                     transmit_s: float = 0.0) -> ProcessingStats:
     """The stats TLV of a frame from measured times of this emulator.
 
     - ``inter_frame_processing_time_s``: the radar chain (``chain_s``), the
@@ -217,7 +217,7 @@ def processing_stats(cfg, timings: dict, *, frame_period_s: float | None = None,
     n_chirps = int(cfg.chirps_per_frame) if cfg is not None else 1
     chirp_s = float(cfg.chirp_period_s) if cfg is not None else 0.0
     active_s = float(cfg.active_frame_time_s) if cfg is not None else 0.0
-    return uart.ProcessingStats(
+    return ProcessingStats(
         inter_frame_processing_time_s=chain_s,
         transmit_output_time_s=float(transmit_s),
         inter_frame_processing_margin_s=max(0.0, period - sim_s - chain_s - transmit_s),
@@ -727,10 +727,10 @@ class EmulatedBoard:
         if gui.get("stats"):
             kwargs["stats"] = processing_stats(self.cfg, timings, frame_period_s=self.frame_period_s,
                                                transmit_s=self._last_transmit_s)
-            kwargs["temperature"] = uart.TemperatureReport(True, int(frame_number * self.frame_period_s * 1000),
+            kwargs["temperature"] = TemperatureReport(True, int(frame_number * self.frame_period_s * 1000),
                                                            (41, 41, 42, 41), (44, 44, 43), 40, (39, 39))
         points = gui.get("points", 1)
-        return uart.build_packet(
+        return build_packet(
             frame_number, cloud if points else None, sdk=self.sdk, side_info=points == 1,
             platform=self.platform, time_cpu_cycles=(frame_number * 12_345_678) & 0xFFFFFFFF, **kwargs)
 

@@ -34,31 +34,18 @@ splits hold out whole sequences, since neighbouring rows share radar frames.
 
 from __future__ import annotations
 
-import math
-import os
-import struct
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from fmcw.limits import check_limit, current_limits
-from fmcw.untrusted import open_untrusted
-
 from .. import nlp
 from ..errors import DatasetError
+from ..nlp import load_mat_checked  # noqa: F401 - re-exported: the untrusted MATLAB reader (pose.nlp)
 from .dataset import CLOUD_COLUMNS, Clouds, PoseDataset
 
 __all__ = ["NlpPoseDataset", "load_mmpose_nlp", "is_mmpose_nlp", "to_pose_dataset", "load_mat_checked",
            "ROW_RATE_HZ", "PARTS", "HOLDOUT_FRACTION", "HOLDOUT_SEED"]
-
-#: Bytes per element of the numeric MATLAB classes scipy decodes (anything else is refused).
-_MAT_ITEM_BYTES = {"double": 8, "single": 4, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2, "int32": 4,
-                   "uint32": 4, "int64": 8, "uint64": 8, "logical": 1}
-#: What scipy.io raises on bytes it cannot decode (corrupt deflate data, cut tags, absurd sizes).
-_MAT_DECODE_ERRORS = (ValueError, TypeError, KeyError, IndexError, EOFError, OSError, zlib.error,
-                      struct.error, UnicodeDecodeError, OverflowError, NotImplementedError, AttributeError)
 
 #: Rows come at the Kinect V2's frame rate.
 ROW_RATE_HZ = 30.0
@@ -150,144 +137,6 @@ def to_pose_dataset(data: "nlp.NlpData", *, frame: str = "centroid", name: str =
         radar_frame=data.radar_frame,
         clipped=data.clipped,
     )
-
-
-def load_mat_checked(path, variable_names, *, limits=None) -> dict:
-    """The numeric variables ``variable_names`` of a MATLAB 5 file, read as untrusted input.
-
-    The file is opened without blocking (a FIFO or device is refused); the
-    shapes the file *declares* (:func:`scipy.io.whosmat`) are checked against
-    ``max_array_bytes`` (``--max-array-mb``) before any variable is decoded;
-    only the variables asked for are decoded; any decoding failure (corrupt
-    deflate data, cut tags) becomes an :class:`~pose.nlp.NlpFormatError`
-    naming the file. Variables that are absent are left out of the result.
-
-    Parameters
-    ----------
-    path : path-like
-    variable_names : sequence of str
-    limits : fmcw.limits.Limits, optional
-        Default :func:`fmcw.limits.current_limits`.
-
-    Returns
-    -------
-    dict
-        name -> numpy.ndarray (as :func:`scipy.io.loadmat` gives them).
-
-    Raises
-    ------
-    FmcwError
-        Missing file, not a regular file, a declared size over the limit
-        (:class:`fmcw.limits.LimitError`), a non-numeric variable, undecodable bytes.
-    """
-    import scipy.io
-    from scipy.io.matlab import MatReadError
-
-    path = Path(path)
-    limits = current_limits() if limits is None else limits
-    wanted = list(variable_names)
-    with open_untrusted(path, what="MATLAB file") as fh:
-        size = os.fstat(fh.fileno()).st_size
-        try:
-            declared = scipy.io.whosmat(fh)
-        except (MatReadError, *_MAT_DECODE_ERRORS) as exc:
-            raise nlp.NlpFormatError(f"{path}: not a readable MATLAB 5 file ({type(exc).__name__}: {exc})") from None
-        for name, shape, kind in declared:
-            if name not in wanted:
-                continue
-            if kind not in _MAT_ITEM_BYTES:
-                raise nlp.NlpFormatError(f"{path}: {name} is a MATLAB {kind} array; a numeric array is expected")
-            n_bytes = math.prod(int(n) for n in shape) * _MAT_ITEM_BYTES[kind]
-            check_limit("max_array_bytes", n_bytes, limits=limits,
-                        what=f"{path}: {name} declares shape {tuple(shape)} of {kind} ({size}-byte file)")
-        present = [name for name, _shape, _kind in declared if name in wanted]
-        if not present:
-            return {}
-        _check_mat5_elements(fh, size, path, set(present))
-        fh.seek(0)
-        try:
-            mat = scipy.io.loadmat(fh, variable_names=present)
-        except (MatReadError, *_MAT_DECODE_ERRORS) as exc:
-            raise nlp.NlpFormatError(f"{path}: not a readable MATLAB 5 file ({type(exc).__name__}: {exc})") from None
-    return {k: v for k, v in mat.items() if not k.startswith("__")}
-
-
-#: MAT-file 5 numeric data types (miINT8 ... miUINT64) -> bytes per element.
-_MI_BYTES = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 9: 8, 12: 8, 13: 8}
-_MI_MATRIX, _MI_COMPRESSED = 14, 15
-
-
-def _check_mat5_elements(fh, size, path, names) -> None:
-    """Check the element tags of the variables ``names`` before scipy decodes them.
-
-    scipy trusts the data-type tag and byte count of a variable's real part
-    (a mutated tag has crashed the interpreter in ``read_var_array``), so
-    they are read here first: the type must be numeric and the byte count
-    must be exactly what the declared dimensions need. Compressed variables
-    are inflated only as far as their tags (a few hundred bytes).
-    """
-    fh.seek(0)
-    head = fh.read(128)
-    if len(head) < 128 or head[126:128] not in (b"IM", b"MI"):
-        raise nlp.NlpFormatError(f"{path}: not a MATLAB 5 file (no endian indicator)")
-    end = "<" if head[126:128] == b"IM" else ">"
-    pos = 128
-    while pos + 8 <= size:
-        fh.seek(pos)
-        mdtype, nbytes = struct.unpack(end + "II", fh.read(8))
-        body = pos + 8
-        pos = body + nbytes + (-nbytes % 8 if mdtype != _MI_COMPRESSED else 0)
-        if mdtype == _MI_COMPRESSED:
-            inflater = zlib.decompressobj()
-            try:
-                prefix = inflater.decompress(fh.read(min(nbytes, 4096)), 4096)
-            except zlib.error as exc:
-                raise nlp.NlpFormatError(f"{path}: corrupt compressed variable at byte {body - 8} ({exc})") from None
-            if len(prefix) < 8:
-                continue  # too short to hold a variable: scipy's error, with its message
-            mdtype, nbytes = struct.unpack(end + "II", prefix[:8])
-            _check_matrix(prefix[8:], nbytes, mdtype, end, path, names, compressed=True)
-        elif mdtype == _MI_MATRIX:
-            _check_matrix(fh.read(min(nbytes, 4096)), nbytes, mdtype, end, path, names, compressed=False)
-
-
-def _sub(data, at, end):
-    """(mdtype, nbytes, payload offset, next offset) of the subelement at ``at``; small-element aware."""
-    if at + 8 > len(data):
-        return None
-    word, nbytes = struct.unpack_from(end + "II", data, at)
-    if word >> 16:  # small data element: 2 bytes type, 2 bytes count, 4 bytes data
-        return word & 0xFFFF, word >> 16, at + 4, at + 8
-    return word, nbytes, at + 8, at + 8 + nbytes + (-nbytes % 8)
-
-
-def _check_matrix(data, total, mdtype, end, path, names, compressed):
-    if mdtype != _MI_MATRIX:
-        return
-    flags, dims, name = _sub(data, 0, end), None, None
-    if flags is None:
-        return
-    dims = _sub(data, flags[3], end)
-    if dims is None or dims[0] != 5:
-        return
-    name = _sub(data, dims[3], end)
-    if name is None:
-        return
-    label = bytes(data[name[2]:name[2] + name[1]]).decode("latin-1")
-    if label not in names:
-        return
-    shape = struct.unpack_from(end + f"{dims[1] // 4}i", data, dims[2]) if dims[2] + dims[1] <= len(data) else ()
-    real = _sub(data, name[3], end)
-    if real is None:
-        raise nlp.NlpFormatError(f"{path}: variable {label} is cut before its data")
-    kind, nbytes = real[0], real[1]
-    if kind not in _MI_BYTES:
-        raise nlp.NlpFormatError(f"{path}: variable {label} stores its data as MAT type {kind}, not a numeric type")
-    need = math.prod(max(0, n) for n in shape) * _MI_BYTES[kind]
-    if nbytes != need or (not compressed and real[2] + nbytes > total):
-        raise nlp.NlpFormatError(
-            f"{path}: variable {label} holds {nbytes} bytes of data; its shape {tuple(shape)} needs {need}"
-        )
 
 
 def is_mmpose_nlp(path) -> bool:
