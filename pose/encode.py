@@ -187,6 +187,57 @@ def _grid_place(depth, other, power, offsets, size, ring_dr, ring_dc, out):
                     break
 
 
+@njit(cache=True)
+def _encode_branch(pts, offsets, col_other, col_third, lo, hi, span, size, by_power, out, branch, clipped):
+    """One branch of :meth:`ImageEncoder.encode_clouds` for every frame, in one pass (orders depth and power).
+
+    The same arithmetic as :func:`normalise` and :func:`plane_images` (float32, clipped to [0, 1], stable
+    sorts): ``lo``, ``hi``, ``span`` are float32 ``(3,)`` bounds of depth, the other axis and the third
+    channel; ``col_third`` < 0 puts 1 in the third channel (``third="constant"``); ``clipped`` int64 ``(3,)``
+    counts the values outside their bounds.
+    """
+    cap = size * size
+    for f in range(offsets.size - 1):
+        s = offsets[f]
+        n = offsets[f + 1] - s
+        if n == 0:
+            continue
+        d = np.empty(n, np.float32)
+        o = np.empty(n, np.float32)
+        p = np.empty(n, np.float32)
+        for i in range(n):
+            for k, col in ((0, 1), (1, col_other), (2, col_third)):
+                if col < 0:
+                    p[i] = 1.0
+                    continue
+                v = pts[s + i, col]
+                if v < lo[k] or v > hi[k]:
+                    clipped[k] += 1
+                x = (v - lo[k]) / span[k]
+                x = np.float32(0.0) if x < 0.0 else (np.float32(1.0) if x > 1.0 else x)
+                if k == 0:
+                    d[i] = x
+                elif k == 1:
+                    o[i] = x
+                else:
+                    p[i] = x
+        if n > cap:  # the strongest cap points, in their own order
+            sel = np.sort(np.argsort(-p, kind="mergesort")[:cap])
+        else:
+            sel = np.arange(n)
+        key = np.empty(sel.size, np.float32)
+        for j in range(sel.size):
+            key[j] = -p[sel[j]] if by_power else d[sel[j]]
+        rank = np.argsort(key, kind="mergesort")
+        for t in range(sel.size):
+            i = sel[rank[t]]
+            r = t // size
+            c = t - r * size
+            out[f, branch, 0, r, c] = d[i]
+            out[f, branch, 1, r, c] = o[i]
+            out[f, branch, 2, r, c] = p[i]
+
+
 def plane_images(depth, other, power, offsets, *, size: int = 16, order: str = "depth", out=None):
     """Images of one plane for many frames, from already normalised values.
 
@@ -468,6 +519,8 @@ class ImageEncoder:
             raise ParameterError(f"cloud_xy has {len(cloud_xy)} frames but cloud_xz has {len(cloud_xz)}")
         b = self.bounds
         out = np.zeros((len(cloud_xy), 2, 3, self.size, self.size), np.float32)
+        if self.order != "grid" and self.third != "density":
+            return self._encode_fast(cloud_xy, cloud_xz, out)
         stats = {"n_points": int(cloud_xy.points.shape[0] + cloud_xz.points.shape[0]), "n_clipped": {}, "n_dropped": 0}
         for branch, (cloud, col, key, pkey) in enumerate(
             ((cloud_xy, _X, "lateral_m", "power_xy_db"), (cloud_xz, _Z, "elevation_m", "power_xz_db"))
@@ -483,6 +536,41 @@ class ImageEncoder:
             if self.third in ("power", "density"):  # cross values are counted under their own axes
                 clipped[pkey if self.third == "power" else f"density_{'xy' if branch == 0 else 'xz'}"] = n_p
             stats["n_dropped"] += int(np.maximum(cloud.counts - self.capacity, 0).sum())
+        self.last_stats = stats
+        return out
+
+    def _bounds32(self, keys):
+        """float32 ``(lo, hi, span)`` of the bounds ``keys`` as :func:`normalise` takes them."""
+        lo, hi, span = np.zeros(3, np.float32), np.zeros(3, np.float32), np.ones(3, np.float32)
+        for k, key in enumerate(keys):
+            if key is None:
+                continue
+            low, high = (float(v) for v in self.bounds[key])
+            if not np.isfinite(low) or not np.isfinite(high) or high < low:
+                raise ParameterError(f"bounds ({low}, {high}) must be finite with high >= low")
+            lo[k], hi[k], span[k] = low, high, (high - low if high > low else 1.0)
+        return lo, hi, span
+
+    def _encode_fast(self, cloud_xy, cloud_xz, out):
+        """:meth:`encode_clouds` for the orders depth and power, third channel power, constant or cross: one
+        numba pass per branch (what the live loop runs every frame), equal to the numpy path."""
+        third_col = {"power": (_P, _P), "cross": (_Z, _X), "constant": (-1, -1)}[self.third]
+        third_key = {"power": ("power_xy_db", "power_xz_db"), "cross": ("elevation_m", "lateral_m"),
+                     "constant": (None, None)}[self.third]
+        stats = {"n_points": int(cloud_xy.points.shape[0] + cloud_xz.points.shape[0]), "n_clipped": {},
+                 "n_dropped": 0}
+        clipped = stats["n_clipped"]
+        for branch, (cloud, col, key) in enumerate(((cloud_xy, _X, "lateral_m"), (cloud_xz, _Z, "elevation_m"))):
+            lo, hi, span = self._bounds32(("depth_m", key, third_key[branch]))
+            n = np.zeros(3, np.int64)
+            _encode_branch(cloud.points, cloud.offsets, col, third_col[branch], lo, hi, span, self.size,
+                           self.order == "power", out, branch, n)
+            clipped["depth_m"] = clipped.get("depth_m", 0) + int(n[0])
+            clipped[key] = int(n[1])
+            if self.third == "power":  # cross values are counted under their own axes
+                clipped[third_key[branch]] = int(n[2])
+            counts = cloud.offsets[1:] - cloud.offsets[:-1]
+            stats["n_dropped"] += int(np.maximum(counts - self.capacity, 0).sum())
         self.last_stats = stats
         return out
 
