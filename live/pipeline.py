@@ -14,6 +14,7 @@ gives them with the drops, the unmatched frames and the frame rate.
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 
@@ -115,6 +116,7 @@ class LiveSession:
         self._threads = []
         self._started = None
         self._done = threading.Event()
+        self._busy = {}  # stage thread -> True while it holds a frame taken from its queue
 
     # ------------------------------------------------------------------ lifecycle
     def warm_up(self) -> None:
@@ -134,6 +136,8 @@ class LiveSession:
 
     def start(self) -> "LiveSession":
         self.warm_up()
+        gc.collect()
+        gc.freeze()  # the model, chains and buffers are never scanned again: no long collection inside a frame
         self._started = time.monotonic()
         workers = [(self._radar_loop, r) for r in RADARS] + [(self._assoc_loop, None), (self._pose_loop, None)]
         for fn, arg in workers:
@@ -172,7 +176,10 @@ class LiveSession:
     def _drain(self):
         """After the source ended: let what is queued go through (bounded wait)."""
         t_end = time.monotonic() + 5.0
-        while time.monotonic() < t_end and any(len(q) for q in self.queues.values()):
+        idle = 0  # two looks in a row with nothing queued and no stage holding a frame
+        while time.monotonic() < t_end and idle < 2:
+            busy = any(len(q) for q in self.queues.values()) or any(self._busy.values())
+            idle = 0 if busy else idle + 1
             time.sleep(0.02)
         time.sleep(0.05)
 
@@ -199,6 +206,7 @@ class LiveSession:
         mount = self.source.mountings[radar]
         while True:
             fr = q_in.get()
+            self._busy[radar] = True
             t0 = time.perf_counter()
             if fr.adc is not None:
                 cloud = loop.step(fr.adc, fr.frame, fr.timestamp_s)
@@ -213,6 +221,7 @@ class LiveSession:
                     cloud = type(cloud)(pts, cloud.frame, cloud.timestamp_s)
             meter.add(time.perf_counter() - t0)
             out.put((fr, cloud))
+            self._busy[radar] = False
 
     def _assoc_loop(self):
         q = self.queues["assoc"]
@@ -220,11 +229,13 @@ class LiveSession:
         meter = self.meters["associate"]
         while True:
             fr, cloud = q.get()
+            self._busy["assoc"] = True
             t0 = time.perf_counter()
             pair = self.associator.add(fr.radar, fr.timestamp_s, (fr, cloud))
             meter.add(time.perf_counter() - t0)
             if pair is not None:
                 out.put(pair)
+            self._busy["assoc"] = False
 
     def _pose_loop(self):
         from pose.data import Clouds
@@ -234,6 +245,7 @@ class LiveSession:
         observe_time = getattr(self.predict, "observe_time", None)  # a temporal model's rolling window
         while True:
             (f1, c1), (f2, c2) = q.get()
+            self._busy["pose"] = True
             t0 = time.perf_counter()
             if observe_time is not None:
                 observe_time(f1.timestamp_s)
@@ -253,6 +265,7 @@ class LiveSession:
                 self.recorder.skeleton(sk)
             if self.on_output is not None:
                 self.on_output(sk)
+            self._busy["pose"] = False
 
     # ------------------------------------------------------------------ metrics
     def fps(self) -> float:
