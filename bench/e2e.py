@@ -28,7 +28,11 @@ is ``--temporal-model`` (a checkpoint), else an untrained default
 ``TemporalNet`` of ``--window`` frames; ``--no-temporal`` leaves it out.
 When ``--model`` itself is temporal, ``temporal`` repeats the main figures.
 
-``--json`` prints ``{"e2e": {"median_ms", "p99_ms"}, "stages": {"chain_r1",
+``e2e_cpu`` is the same loop's CPU time (``time.thread_time``): what a frame
+costs with the core to itself, without the time other processes held it (on
+a shared machine the wall-clock p99 measures those).
+
+``--json`` prints ``{"e2e": {"median_ms", "p99_ms"}, "e2e_cpu": {...}, "stages": {"chain_r1",
 "chain_r2", "encode", "model"}, "backend", "frames_per_s_one_core",
 "frames_per_s_all_cores", ...}`` (stages in median ms), plus ``backends``
 (each backend's batch-1 median/p99 ms and its difference from fp32 in cm)
@@ -129,6 +133,7 @@ def _loops(cfg, model, mountings) -> dict:
 
 def _loop(cfg, model, predict, frames, n, time_stages=True):
     """Run ``n`` frames through chain R-1, chain R-2, association, encoding and the model; per-stage seconds."""
+    import gc
     import time
 
     import numpy as np
@@ -149,10 +154,13 @@ def _loop(cfg, model, predict, frames, n, time_stages=True):
         loop.warm_up()
         loop.calibrate(frames[radar])
     l1, l2 = loops["R-1"], loops["R-2"]
-    out = {s: np.empty(n) for s in ("chain_r1", "chain_r2", "associate", "encode", "model", "e2e")}
-    pc = time.perf_counter
+    out = {s: np.empty(n) for s in ("chain_r1", "chain_r2", "associate", "encode", "model", "e2e", "e2e_cpu")}
+    gc.collect()
+    gc.freeze()  # what exists now (torch, the chains) is never scanned again: no long collection inside a frame
+    pc, tc = time.perf_counter, time.thread_time
     for i in range(n):
         k = i % m
+        c0 = tc()
         t0 = pc()
         c1 = l1.step(a1[k], i, i * period)
         t1 = pc()
@@ -166,6 +174,7 @@ def _loop(cfg, model, predict, frames, n, time_stages=True):
         t4 = pc()
         joints = predict(x)
         t5 = pc()
+        out["e2e_cpu"][i] = tc() - c0
         if joints.shape != (1, 25, 3):
             raise RuntimeError(f"the model gave {joints.shape}, not (1, 25, 3)")
         for s, v in (("chain_r1", t1 - t0), ("chain_r2", t2 - t1), ("associate", t3 - t2), ("encode", t4 - t3),
@@ -261,6 +270,7 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
         temporal = _temporal(cfg, tmodel, xs, sim, frames, backend_repeat, tolerance_cm, temporal_model, window)
     return {
         "e2e": e2e,
+        "e2e_cpu": _stats_ms(t["e2e_cpu"]),
         "stages": {k: float(np.median(ms[k])) for k in ("chain_r1", "chain_r2", "encode", "model")},
         "backend": chosen,
         "frames_per_s_one_core": 1e3 / e2e_med,
@@ -299,7 +309,8 @@ def run(args) -> dict:
 def format_result(r: dict) -> str:
     lines = [f"end to end (2 radars, ADC in memory -> skeleton), one core, backend {r['backend']}: "
              f"median {r['e2e']['median_ms']:.2f} ms, p99 {r['e2e']['p99_ms']:.2f} ms "
-             f"(target p99 <= {r['target_p99_ms']:g} ms)",
+             f"(target p99 <= {r['target_p99_ms']:g} ms); CPU time of the thread: median "
+             f"{r['e2e_cpu']['median_ms']:.2f} ms, p99 {r['e2e_cpu']['p99_ms']:.2f} ms",
              "stages (median ms): " + ", ".join(f"{k} {v:.3f}" for k, v in r["stages"].items())
              + f", associate {r['associate_ms']:.4f}",
              f"frames/s: one core {r['frames_per_s_one_core']:.0f}, all cores ({r['workers']} workers) "

@@ -29,14 +29,16 @@ from pathlib import Path
 
 from ..errors import CaptureError, FmcwError, ParameterError
 from .parquet import TMP_PREFIX
-from .tasks import ArchiveTask, build_chain, capture_metadata, run_task
+from .tasks import ArchiveTask, build_chain, capture_metadata, prepare_worker, run_task
 
 __all__ = ["ENGINES", "ArchiveResult", "find_captures", "plan_archive", "run_archive", "capture_start_utc"]
 
 ENGINES = ("dask", "serial")
 #: Thread counts of the numeric libraries in Dask workers: one core per worker process.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "NUMBA_NUM_THREADS": "1"}
+              "NUMBA_NUM_THREADS": "1",
+              # no statistical profiler thread taking the GIL every 10 ms from the one that runs the chain
+              "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
 _CAPTURE_SUFFIXES = (".bin", ".pkt", ".pcap", ".pcapng")
 _STUDIO_PART = re.compile(r"^(?P<stem>.+)_(?P<n>\d+)\.bin$")
 _CLI_PART = re.compile(r"^(?P<stem>.+)_Raw_(?P<n>\d+)\.bin$")
@@ -57,7 +59,7 @@ class ArchiveResult:
     failed : dict
         ``{capture path or id: message}``: captures reported and skipped.
     seconds : float
-        Wall time of the run (tasks only, not the cluster's start).
+        Wall time of the run (tasks only: not the cluster's start, nor each worker building its chains first).
     results : list of dict
         The task summaries.
     """
@@ -349,7 +351,10 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
     tasks = list(tasks)
     by_part = {t.partition: t for t in tasks}
     result = ArchiveResult(existing=int(existing), failed=dict(failed or {}))
+    # one task per profile and settings: each process builds those chains (FFTW plans) before the clock starts
+    profiles = list({(t.profile_text, t.device, t.settings_json): t for t in tasks}.values())
     if engine == "serial":
+        prepare_worker(profiles)
         t0 = time.perf_counter()
         with _progress(len(tasks), not progress) as bar:
             for t in tasks:
@@ -374,6 +379,7 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
             else:
                 own_cluster = local_cluster(workers)
                 own_client = client = Client(own_cluster)
+        client.run(prepare_worker, profiles)
         t0 = time.perf_counter()
         run = uuid.uuid4().hex[:8]
         futures = client.map(fn, tasks, out_dir=out, key=[f"fmcw-archive-{run}-{t.partition}" for t in tasks],

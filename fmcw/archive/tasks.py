@@ -26,10 +26,13 @@ from pathlib import Path
 
 from ..errors import CaptureError, FmcwError, ParameterError
 
-__all__ = ["ArchiveTask", "chain_settings", "capture_metadata", "build_chain", "process_task", "run_task"]
+__all__ = ["ArchiveTask", "chain_settings", "capture_metadata", "build_chain", "prepare_worker", "process_task",
+           "run_task"]
 
-#: Built chains kept per worker process, keyed by (profile text, device, settings).
+#: Built chains (with their FFTW plans) kept per worker process, keyed by (profile text, device, settings): a
+#: worker builds the chain of a profile once, for all the tasks it runs. Parsed profiles likewise.
 _CHAIN_CACHE: dict = {}
+_CONFIG_CACHE: dict = {}
 _CHAIN_CACHE_SIZE = 4
 
 
@@ -146,9 +149,19 @@ def capture_metadata(capture_id, profile, settings: dict, *, start_utc=None) -> 
 
 
 def _config(task: ArchiveTask):
+    """``(cfg, commands)``: the task's profile, parsed once per worker process, and its commands as text
+    without the header (which names the file it came from: captures of one profile share their chain)."""
     from ..config import RadarConfig
 
-    return RadarConfig.from_text(task.profile_text, source=task.profile_source, device=task.device)
+    key = (task.profile_text, task.profile_source, task.device)
+    entry = _CONFIG_CACHE.pop(key, None)
+    if entry is None:
+        cfg = RadarConfig.from_text(task.profile_text, source=task.profile_source, device=task.device)
+        entry = (cfg, cfg.to_text(header=False))
+    _CONFIG_CACHE[key] = entry  # most recent last
+    while len(_CONFIG_CACHE) > 4 * _CHAIN_CACHE_SIZE:
+        _CONFIG_CACHE.pop(next(iter(_CONFIG_CACHE)))
+    return entry
 
 
 def build_chain(cfg, settings: dict):
@@ -162,8 +175,8 @@ def build_chain(cfg, settings: dict):
     return Chain(cfg, settings.get("board"), mounting=mounting, **settings.get("chain_options", {}))
 
 
-def _cached_chain(task: ArchiveTask, cfg):
-    key = (task.profile_text, task.device, task.settings_json)
+def _cached_chain(task: ArchiveTask, cfg, commands: str):
+    key = (commands, task.device, task.settings_json)
     chain = _CHAIN_CACHE.pop(key, None)
     if chain is None:
         chain = build_chain(cfg, json.loads(task.settings_json))
@@ -213,8 +226,8 @@ def process_task(task: ArchiveTask):
 
     from ..chain import FrameLoop, process_frames
 
-    cfg = _config(task)
-    chain = _cached_chain(task, cfg)
+    cfg, commands = _config(task)
+    chain = _cached_chain(task, cfg, commands)
     loop = FrameLoop(chain)
     with _open(task, cfg) as cap:
         clouds = [f.cloud for f in process_frames(cap, chain, range(task.frame_start, task.frame_stop), loop=loop)]
@@ -224,6 +237,26 @@ def process_task(task: ArchiveTask):
     table = points_table(task.capture_id, clouds, start_utc_s=task.start_utc_s, capture_json=task.metadata_json,
                          partition=partition)
     return table, damaged
+
+
+def prepare_worker(tasks) -> int:
+    """Build, in this process, the chain (and its FFTW plans) of every profile and settings among ``tasks``, and
+    load the Parquet writer: what a Dask worker does once before its first task. Returns the chains built."""
+    from . import parquet  # noqa: F401 - pyarrow, loaded once
+
+    import pyarrow  # noqa: F401
+
+    seen = set()
+    for task in tasks:
+        try:
+            cfg, commands = _config(task)
+            key = (commands, task.device, task.settings_json)
+            if key not in seen:
+                seen.add(key)
+                _cached_chain(task, cfg, commands)
+        except FmcwError:  # the task itself reports it
+            continue
+    return len(seen)
 
 
 def run_task(task: ArchiveTask, out_dir) -> dict:

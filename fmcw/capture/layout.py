@@ -32,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import ParameterError
 
@@ -202,6 +203,32 @@ class LaneLayout:
         return np.ascontiguousarray(s, dtype=np.int16).reshape(-1)
 
 
+@njit(cache=True)
+def _decode_two_lane_iq(w, q_first, out):
+    """2-lane complex words -> (I, Q) pairs in one pass: each group of 4 words is two samples' one IQ slot
+    (slot 0: samples 0, 1; slot 1: samples 0, 1); ``out`` int16 flat, sample-major, I then Q."""
+    a = 1 if q_first else 0
+    for j in range(w.size // 4):
+        b = 4 * j
+        out[b + a] = w[b]
+        out[b + 1 - a] = w[b + 2]
+        out[b + 2 + a] = w[b + 1]
+        out[b + 3 - a] = w[b + 3]
+
+
+@njit(cache=True)
+def _decode_four_lane_iq(w, n_chirps, n_samples, n_slots, n_rx, q_first, out):
+    """4-lane complex words ``(chirp, sample, iq-slot, lane)`` -> ``(chirp, rx, sample, iq)`` in one pass."""
+    a = 1 if q_first else 0
+    for c in range(n_chirps):
+        for n in range(n_samples):
+            src = (c * n_samples + n) * 2 * n_slots
+            for r in range(n_rx):
+                dst = ((c * n_rx + r) * n_samples + n) * 2
+                out[dst + a] = w[src + r]
+                out[dst + 1 - a] = w[src + n_slots + r]
+
+
 @dataclass(frozen=True)
 class FrameLayout:
     """Geometry of one frame in the DCA1000 stream.
@@ -328,26 +355,31 @@ class FrameLayout:
         if w.size != self.frame_words and (w.size == 0 or w.size % loop_words or w.size > self.frame_words):
             raise ParameterError(f"words has {w.size} int16 values; one frame has {self.frame_words}")
         L = w.size // loop_words
+        T, R, N = self.n_tx, self.n_rx, self.n_samples
+        if self.complex_adc:  # the lanes de-interleaved in one pass, into out (the caller's buffer) or a new one
+            if out is None or out.dtype != np.int16 or not out.flags.c_contiguous:
+                dst = np.empty((L, T, R, N, 2), np.int16)
+            else:
+                dst = out
+            if dst.shape != (L, T, R, N, 2):
+                raise ParameterError(f"out has shape {dst.shape}; {L} loops decode to {(L, T, R, N, 2)}")
+            src = np.ascontiguousarray(w.reshape(-1), dtype=np.int16)
+            q_first = self.iq_order == "q-first"
+            if self.lane.lanes == 2:
+                _decode_two_lane_iq(src, q_first, dst.reshape(-1))
+            else:
+                _decode_four_lane_iq(src, L * T, N, self.lane.lane_slots, R, q_first, dst.reshape(-1))
+            if out is not None and dst is not out:
+                out[...] = dst
+                return out
+            return dst
         if out is not None:
             out[...] = self.decode(w)  # (out: the caller's buffer, filled loop block by loop block)
             return out
-        T, R, N = self.n_tx, self.n_rx, self.n_samples
-        if self.lane.lanes == 2:
-            if self.complex_adc:
-                g = w.reshape(L, T, R, N // 2, 2, 2)  # (..., pair, iq-slot, sample-in-pair)
-                out = g.transpose(0, 1, 2, 3, 5, 4).reshape(L, T, R, N, 2)
-            else:
-                return np.array(w.reshape(L, T, R, N), dtype=np.int16)
-        else:
-            S = self.lane.lane_slots
-            if self.complex_adc:
-                g = w.reshape(L, T, N, 2, S)[..., :R]  # (..., sample, iq-slot, lane)
-                out = g.transpose(0, 1, 4, 2, 3)
-            else:
-                return np.ascontiguousarray(w.reshape(L, T, N, S)[..., :R].transpose(0, 1, 3, 2), dtype=np.int16)
-        if self.iq_order == "q-first":
-            out = out[..., ::-1]
-        return np.ascontiguousarray(out, dtype=np.int16)
+        if self.lane.lanes == 2:  # real samples: one lane word per sample, in order
+            return np.array(w.reshape(L, T, R, N), dtype=np.int16)
+        S = self.lane.lane_slots
+        return np.ascontiguousarray(w.reshape(L, T, N, S)[..., :R].transpose(0, 1, 3, 2), dtype=np.int16)
 
     def encode(self, adc: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`decode`: int16 ADC frame -> 1-D int16 words in recorded order."""

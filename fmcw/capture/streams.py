@@ -85,10 +85,12 @@ class FileStream:
 
     def read(self, lo: int, hi: int) -> np.ndarray:
         """Bytes ``[lo, hi)`` (zero beyond the end)."""
-        out = np.zeros(max(0, hi - lo), np.uint8)
         lo_c, hi_c = max(lo, 0), min(hi, self.end)
         if hi_c <= lo_c:
-            return out
+            return np.zeros(max(0, hi - lo), np.uint8)
+        out = np.empty(max(0, hi - lo), np.uint8)  # the files cover [lo_c, hi_c): only the rest is zeroed
+        out[: lo_c - lo] = 0
+        out[hi_c - lo:] = 0
         k = int(np.searchsorted(self._starts, lo_c, side="right")) - 1
         pos = lo_c
         while pos < hi_c and k < len(self._files):
