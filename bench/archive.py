@@ -19,8 +19,10 @@ library (inherited by the workers).
 frames_per_s, "2": frames_per_s}}, "scaling_efficiency", "per_core_vs_serial",
 "load_average", ...}``; ``scaling_efficiency`` is the 2-worker rate over
 twice the 1-worker rate, ``per_core_vs_serial`` the 1-worker rate over the
-serial rate. Targets: per-core rate within 20 % of serial, 2 workers >= 1.7x
-one worker on a 2-core machine.
+serial rate. Targets: per-core rate within 20 % of serial, 2 workers >= 1.8x
+one worker on a 2-core machine. Each engine runs ``--repeat`` times (default
+3) and its fastest run is reported (the machine's other load only slows a
+run down); ``runs_frames_per_s`` lists every run, which shows the noise.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--captures", type=int, default=4, help="captures in the archive (default %(default)s)")
     parser.add_argument("--frames", type=int, default=200, help="frames per capture (default %(default)s)")
     parser.add_argument("--frames-per-task", type=int, default=None, help="frames per task (default about 1 s)")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="runs of each engine; the fastest is reported, all are listed (default %(default)s)")
     parser.add_argument("--in-process", action="store_true", help="measure in this process (threads as they are)")
 
 
@@ -81,7 +85,7 @@ def _warm():
     return True
 
 
-def measure(frames=200, captures=4, frames_per_task=None) -> dict:
+def measure(frames=200, captures=4, frames_per_task=None, repeat=3) -> dict:
     import shutil
     import tempfile
     import time
@@ -105,25 +109,28 @@ def measure(frames=200, captures=4, frames_per_task=None) -> dict:
             shutil.rmtree(folder)
             return res
 
+        runs = max(1, int(repeat))
         _warm()
         once("warm-serial", engine="serial")
-        t0 = time.perf_counter()
-        res = once("serial", engine="serial")
+        serial = [once(f"serial-{i}", engine="serial") for i in range(runs)]
+        res = max(serial, key=lambda r: r.frames_per_s)
         out["serial"] = {"frames_per_s": res.frames_per_s, "n_frames": res.n_frames, "tasks": res.computed,
-                         "seconds": res.seconds}
-        out["dask"] = {"workers": {}, "seconds": {}}
+                         "seconds": res.seconds, "runs_frames_per_s": [r.frames_per_s for r in serial]}
+        out["dask"] = {"workers": {}, "seconds": {}, "runs_frames_per_s": {}}
         for n in (1, 2):
             cluster = local_cluster(n, silence_logs=40)
             client = Client(cluster)
             try:
                 client.run(_warm)
-                res = once(f"dask-{n}", engine="dask", client=client)
+                dask = [once(f"dask-{n}-{i}", engine="dask", client=client) for i in range(runs)]
             finally:
                 client.close()
                 cluster.close()
+            res = max(dask, key=lambda r: r.frames_per_s)
             out["dask"]["workers"][str(n)] = res.frames_per_s
             out["dask"]["seconds"][str(n)] = res.seconds
-        del t0
+            out["dask"]["runs_frames_per_s"][str(n)] = [r.frames_per_s for r in dask]
+        out["repeat"] = runs
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     r1, r2 = out["dask"]["workers"]["1"], out["dask"]["workers"]["2"]
@@ -136,7 +143,8 @@ def measure(frames=200, captures=4, frames_per_task=None) -> dict:
 
 
 def run(args) -> dict:
-    params = {"frames": args.frames, "captures": args.captures, "frames_per_task": args.frames_per_task}
+    params = {"frames": args.frames, "captures": args.captures, "frames_per_task": args.frames_per_task,
+              "repeat": args.repeat}
     if args.in_process:
         return measure(**params)
     return worker_result(run_single_threaded("bench.archive", "measure", params), "archive")

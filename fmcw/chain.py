@@ -150,6 +150,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
     """The :class:`ChainSettings` of ``cfg`` with these options: what :class:`Chain` and
     :class:`fmcw.reference.ReferenceChain` both run (one resolution, two implementations)."""
     n_loops, n_tx, n_rx, n_samples = cfg.n_loops, cfg.n_tx, cfg.n_rx, cfg.n_samples
+    proc = cfg.processing  # the processing commands, typed once by the profile (never re-read here)
     nv = n_tx * n_rx
     complex_adc = bool(cfg.complex_adc)
     n_rfft = cfg.range_fft_size if n_range_fft is None else int(n_range_fft)
@@ -175,7 +176,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
             if not isinstance(given, CfarParams):
                 raise ParameterError(f"cfar_{direction} must be a CfarParams, got {type(given).__name__}")
             return given
-        s = cfg.cfar_range if direction == "range" else cfg.cfar_doppler
+        s = proc.cfar_range if direction == "range" else proc.cfar_doppler
         if cfar_pfa is not None:
             mode = cfar_mode or (s.average_mode if s is not None else ("CASO" if direction == "range" else "CA"))
             g = s.guard_cells if s is not None else 4
@@ -192,11 +193,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         if p.domain != want:
             raise ParameterError(f"{name} is in the {p.domain} domain but detection = {form!r} needs {want}")
     if cfar_order == "cfg":
-        order = ("range", "doppler")
-        for c in cfg.commands:
-            if c.name == "cfarCfg":
-                order = ("range", "doppler") if int(c["procDirection"]) == 0 else ("doppler", "range")
-                break
+        order = ("range", "doppler") if proc.cfar_first == "range" else ("doppler", "range")
     elif cfar_order in ("range-doppler", ("range", "doppler")):
         order = ("range", "doppler")
     elif cfar_order in ("doppler-range", ("doppler", "range")):
@@ -205,8 +202,8 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         raise ParameterError(f"cfar_order = {cfar_order!r} is not one of 'range-doppler', 'doppler-range', 'cfg'")
 
     # ---- optional steps
-    clutter = bool(cfg.clutter_removal) if clutter_removal is None else bool(clutter_removal)
-    dc = cfg.calib_dc_range_sig if calib_dc_range_sig is None else calib_dc_range_sig
+    clutter = bool(proc.clutter_removal) if clutter_removal is None else bool(clutter_removal)
+    dc = proc.calib_dc_range_sig if calib_dc_range_sig is None else calib_dc_range_sig
     dc_bins, dc_avg = None, 0
     if dc is not None and dc is not False:
         if dc is True:
@@ -218,7 +215,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
             if not complex_adc:
                 dc_bins = dc_bins[dc_bins < n_range]
             dc_avg = max(1, int(dc.n_average))
-    pg = cfg.peak_grouping if peak_grouping is None else peak_grouping
+    pg = proc.peak_grouping if peak_grouping is None else peak_grouping
     if pg is True:
         g_r, g_d, g_s, g_lim = True, True, 1, None
     elif pg is False or pg is None:
@@ -229,7 +226,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         g_lim = None
         if pg.start_range_index is not None and pg.end_range_index is not None:
             g_lim = (int(pg.start_range_index), int(pg.end_range_index))
-    mob = cfg.multi_obj_beamforming if multi_obj_beamforming is None else multi_obj_beamforming
+    mob = proc.multi_obj_beamforming if multi_obj_beamforming is None else multi_obj_beamforming
     if mob is None or mob is False:
         mthr = None
     elif isinstance(mob, (int, float)) and not isinstance(mob, bool):
@@ -238,9 +235,9 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         mthr = 0.5
     else:
         mthr = float(mob.threshold) if mob.enabled else None
-    ext = bool(cfg.extended_max_velocity) if extended_max_velocity is None else bool(extended_max_velocity)
-    bias = (cfg.range_bias_m or 0.0) if range_bias_m is None else float(range_bias_m)
-    comp = cfg.rx_phase_comp if rx_phase_comp is None else np.asarray(rx_phase_comp, dtype=np.complex128)
+    ext = bool(proc.extended_max_velocity) if extended_max_velocity is None else bool(extended_max_velocity)
+    bias = (proc.range_bias_m or 0.0) if range_bias_m is None else float(range_bias_m)
+    comp = proc.rx_phase_comp if rx_phase_comp is None else np.asarray(rx_phase_comp, dtype=np.complex128)
     if comp is None:
         comp = np.ones(nv, np.complex128)
     comp = np.asarray(comp, dtype=np.complex128).reshape(-1)
@@ -250,12 +247,12 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
     range_bin_m = cfg.range_bin_m(n_rfft)
     velocity_bin_mps = cfg.velocity_bin_mps(n_dop)
     fov_r = None
-    if cfar_fov and cfg.cfar_fov_range_m is not None:
-        fov_r = range_limits_bins(cfg.cfar_fov_range_m, range_bin_m)
-    fov_v = cfg.cfar_fov_velocity_mps if cfar_fov else None
+    if cfar_fov and proc.cfar_fov_range_m is not None:
+        fov_r = range_limits_bins(proc.cfar_fov_range_m, range_bin_m)
+    fov_v = proc.cfar_fov_velocity_mps if cfar_fov else None
     aoa = None
-    if aoa_fov and cfg.aoa_fov is not None:
-        a = cfg.aoa_fov
+    if aoa_fov and proc.aoa_fov is not None:
+        a = proc.aoa_fov
         aoa = (a.min_azimuth_deg, a.max_azimuth_deg, a.min_elevation_deg, a.max_elevation_deg)
     if max_points is not None and int(max_points) < 1:
         raise ParameterError(f"max_points = {max_points} is outside the allowed range [1, inf]")

@@ -191,30 +191,31 @@ def onchip_provenance(cfg=None, *, source=None, producer: str = "fmcw board stre
              "multi_obj_threshold": None, "range_bias_m": None}
     board = None
     if cfg is not None:
-        pg = cfg.peak_grouping
+        proc = cfg.processing  # what the firmware was told to do, typed once by the profile
+        pg = proc.peak_grouping
         if pg is not None and not isinstance(pg, bool):
             chain["peak_grouping_range"] = bool(pg.range_enabled)
             chain["peak_grouping_doppler"] = bool(pg.doppler_enabled)
             chain["peak_grouping"] = bool(pg.range_enabled or pg.doppler_enabled)
         elif isinstance(pg, bool):
             chain["peak_grouping"] = chain["peak_grouping_range"] = chain["peak_grouping_doppler"] = pg
-        if cfg.clutter_removal is not None:
-            chain["clutter_removal"] = bool(cfg.clutter_removal)
+        if proc.clutter_removal is not None:
+            chain["clutter_removal"] = bool(proc.clutter_removal)
         cfar = {}
-        for direction, p in (("range", cfg.cfar_range), ("doppler", cfg.cfar_doppler)):
+        for direction, p in (("range", proc.cfar_range), ("doppler", proc.cfar_doppler)):
             if p is not None:
                 cfar[direction] = {"mode": p.average_mode, "guard_cells": int(p.guard_cells),
                                    "window_cells": int(p.window_cells), "threshold_db": float(p.threshold_db),
                                    "cyclic": bool(p.cyclic)}
         chain["cfar"] = cfar or None
-        chain["cfar_fov_range_m"] = _pair(cfg.cfar_fov_range_m)
-        chain["cfar_fov_velocity_mps"] = _pair(cfg.cfar_fov_velocity_mps)
-        if cfg.aoa_fov is not None:
-            a = cfg.aoa_fov
+        chain["cfar_fov_range_m"] = _pair(proc.cfar_fov_range_m)
+        chain["cfar_fov_velocity_mps"] = _pair(proc.cfar_fov_velocity_mps)
+        if proc.aoa_fov is not None:
+            a = proc.aoa_fov
             chain["aoa_fov_deg"] = [float(a.min_azimuth_deg), float(a.max_azimuth_deg),
                                     float(a.min_elevation_deg), float(a.max_elevation_deg)]
-        if cfg.extended_max_velocity is not None:
-            chain["extended_velocity"] = bool(cfg.extended_max_velocity)
+        if proc.extended_max_velocity is not None:
+            chain["extended_velocity"] = bool(proc.extended_max_velocity)
         from .boards import board_for_config
 
         try:

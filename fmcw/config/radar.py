@@ -33,6 +33,7 @@ from .devices import device_key
 from .resolved import (
     AdvancedFrame,
     AoaFov,
+    Processing,
     CalibDcRangeSig,
     CfarSettings,
     Chirp,
@@ -58,6 +59,7 @@ __all__ = [
     "MultiObjBeamForming",
     "CalibDcRangeSig",
     "AoaFov",
+    "Processing",
     "ConfigWarning",
     "DEFAULT_PROFILE",
     "MAX_FILE_BYTES",

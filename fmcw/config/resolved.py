@@ -36,6 +36,7 @@ __all__ = [
     "MultiObjBeamForming",
     "CalibDcRangeSig",
     "AoaFov",
+    "Processing",
 ]
 
 _TIME_TOL_S = 1e-9  # TI timing fields have a 10 ns LSB
@@ -237,6 +238,30 @@ class AoaFov:
     min_elevation_deg: float
     max_elevation_deg: float
 
+
+@dataclass(frozen=True)
+class Processing:
+    """The profile's processing commands as one typed part (``cfg.processing``), resolved once.
+
+    What :class:`fmcw.chain.Chain` and :mod:`fmcw.provenance` read instead of the commands: CFAR per
+    direction and which direction the first cfarCfg runs along, peak grouping, multi-object beamforming,
+    clutter removal, calibDcRangeSig, extendedMaxVelocity, compRangeBiasAndRxChanPhase and the fields of
+    view. ``None`` where the profile has no such command.
+    """
+
+    cfar_range: CfarSettings | None
+    cfar_doppler: CfarSettings | None
+    cfar_first: str  # "range" or "doppler": the direction of the profile's first cfarCfg ("range" without one)
+    peak_grouping: PeakGrouping | None
+    multi_obj_beamforming: MultiObjBeamForming | None
+    clutter_removal: bool | None
+    calib_dc_range_sig: CalibDcRangeSig | None
+    extended_max_velocity: bool | None
+    range_bias_m: float | None
+    rx_phase_comp: np.ndarray | None
+    cfar_fov_range_m: tuple | None
+    cfar_fov_velocity_mps: tuple | None
+    aoa_fov: AoaFov | None
 
 
 # --------------------------------------------------------------------- resolver
@@ -1016,6 +1041,23 @@ class Resolver:
     def cfar_fov_velocity_mps(self) -> tuple | None:
         """(min, max) radial velocity of detections kept, m/s (cfarFovCfg procDirection 1)."""
         return self._fov(1)
+
+    @_derived
+    def processing(self) -> Processing:
+        """The processing commands as one frozen part (:class:`Processing`)."""
+        first = self._applicable("cfarCfg")
+        try:
+            comp = self.rx_phase_comp
+        except ConfigError:  # no virtual-channel count (an advanced frame): no per-channel compensation
+            comp = None
+        return Processing(
+            cfar_range=self.cfar_range, cfar_doppler=self.cfar_doppler,
+            cfar_first="doppler" if first and int(first[0]["procDirection"]) == 1 else "range",
+            peak_grouping=self.peak_grouping, multi_obj_beamforming=self.multi_obj_beamforming,
+            clutter_removal=self.clutter_removal, calib_dc_range_sig=self.calib_dc_range_sig,
+            extended_max_velocity=self.extended_max_velocity, range_bias_m=self.range_bias_m,
+            rx_phase_comp=comp, cfar_fov_range_m=self.cfar_fov_range_m,
+            cfar_fov_velocity_mps=self.cfar_fov_velocity_mps, aoa_fov=self.aoa_fov)
 
     @_derived
     def range_bias_m(self) -> float | None:
