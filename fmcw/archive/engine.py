@@ -314,7 +314,12 @@ def local_cluster(workers=None, **kwargs):
         raise ParameterError(f"--workers = {workers!r} is outside the allowed range [1, inf)")
     opts = dict(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, env=dict(WORKER_ENV))
     opts.update(kwargs)
-    return LocalCluster(**opts)
+    import dask
+
+    # tasks are alike and known at once: give each worker its share up front rather than one at a time
+    # (queuing makes a worker wait a scheduler round trip between tasks, long on a loaded machine)
+    with dask.config.set({"distributed.scheduler.worker-saturation": float("inf")}):
+        return LocalCluster(**opts)
 
 
 def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None, client=None, progress=True,
@@ -386,9 +391,13 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
                              pure=False)
         keyed = dict(zip((f.key for f in futures), tasks))
         with _progress(len(tasks), not progress) as bar:
-            for fut in as_completed(futures):
+            # results fetched as each task completes, concurrently (not one blocking round trip after another)
+            for fut, r in as_completed(futures, with_results=True, raise_errors=False):
                 try:
-                    r = fut.result()
+                    if isinstance(r, BaseException):  # cancelled
+                        raise r
+                    if fut.status == "error":  # (type, exception, traceback)
+                        raise r[1].with_traceback(r[2])
                 except KilledWorker as exc:
                     t = keyed[fut.key]
                     r = {"partition": t.partition, "capture_id": t.capture_id, "n_frames": t.n_frames,
