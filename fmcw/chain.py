@@ -692,7 +692,9 @@ class FrameLoop:
 
     def __init__(self, chain, *, frame_period_s=None):
         self.chain = chain
-        self.frame_period_s = float(chain.cfg.frame_period_s if frame_period_s is None else frame_period_s)
+        if frame_period_s is None:  # reading only, without a period: the timestamps are not known (NaN)
+            frame_period_s = chain.cfg.frame_period_s if chain is not None else math.nan
+        self.frame_period_s = float(frame_period_s)
         self.n_frames = 0
         self.damaged = 0
         self.n_points = 0
@@ -742,8 +744,9 @@ class FrameLoop:
         self.calibrate(capture)
         for k in frames:
             f = capture.frame(k, allow_partial=allow_partial)
-            cloud = self.step(f.adc, f.index, complete=f.complete)
-            yield ProcessedFrame(int(f.index), int(f.index) * self.frame_period_s, bool(f.complete), f.adc, cloud)
+            t = int(f.index) * self.frame_period_s
+            cloud = self.step(f.adc, f.index, t, complete=f.complete)
+            yield ProcessedFrame(int(f.index), t, bool(f.complete), f.adc, cloud)
 
 
 def process_frames(capture, chain, frames=None, *, allow_partial: bool = False, loop: FrameLoop | None = None):
@@ -770,7 +773,7 @@ def process_frames(capture, chain, frames=None, *, allow_partial: bool = False, 
     [(1, 0), (2, 0)]
     """
     if loop is None:
-        loop = FrameLoop(chain, frame_period_s=None if chain is not None else 0.0)
+        loop = FrameLoop(chain)
     elif loop.chain is not chain:
         raise ParameterError("process_frames: loop was built for another chain")
     if frames is None:

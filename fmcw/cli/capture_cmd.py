@@ -313,7 +313,7 @@ def _export(args) -> int:
                         f"({cap.trailing_bytes} bytes of a partial frame)")
                 raise ParameterError(f"{args.file}: {what}; nothing written to {args.output}")
             cap.check_export(len(frames), output=args.output, allow_partial=args.allow_partial)
-            loop = FrameLoop(None, frame_period_s=prof.config.frame_period_s)  # frames read, not processed
+            loop = FrameLoop(None)  # frames read, not processed
             with _NpyWriter(args.output, shape, np.complex64) as out, \
                     progress_bar(len(frames), "frame", args.quiet) as bar:
                 for f in process_frames(cap, None, frames, allow_partial=args.allow_partial, loop=loop):
