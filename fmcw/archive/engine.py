@@ -36,9 +36,7 @@ __all__ = ["ENGINES", "ArchiveResult", "find_captures", "plan_archive", "run_arc
 ENGINES = ("dask", "serial")
 #: Thread counts of the numeric libraries in Dask workers: one core per worker process.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "NUMBA_NUM_THREADS": "1",
-              # no statistical profiler thread taking the GIL every 10 ms from the one that runs the chain
-              "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+              "NUMBA_NUM_THREADS": "1"}
 _CAPTURE_SUFFIXES = (".bin", ".pkt", ".pcap", ".pcapng")
 _STUDIO_PART = re.compile(r"^(?P<stem>.+)_(?P<n>\d+)\.bin$")
 _CLI_PART = re.compile(r"^(?P<stem>.+)_Raw_(?P<n>\d+)\.bin$")
@@ -316,9 +314,15 @@ def local_cluster(workers=None, **kwargs):
     opts.update(kwargs)
     import dask
 
-    # tasks are alike and known at once: give each worker its share up front rather than one at a time
-    # (queuing makes a worker wait a scheduler round trip between tasks, long on a loaded machine)
-    with dask.config.set({"distributed.scheduler.worker-saturation": float("inf")}):
+    # - tasks are alike and known at once: each worker gets its share up front rather than one at a time
+    #   (queuing makes a worker wait a scheduler round trip between tasks, long on a loaded machine);
+    # - no MALLOC_TRIM_THRESHOLD_ (Dask's default 64 KiB): setting it turns off glibc's adaptive mmap
+    #   threshold, so every frame-sized buffer would be a fresh mmap, page-faulted in and zeroed (3x the CPU
+    #   time per frame of the same task run serially)
+    # - no statistical profiler thread taking the GIL every 10 ms from the thread that runs the chain
+    with dask.config.set({"distributed.scheduler.worker-saturation": float("inf"),
+                          "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                          "distributed.worker.profile.enabled": False}):
         return LocalCluster(**opts)
 
 
