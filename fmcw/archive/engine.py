@@ -12,7 +12,11 @@
   serially or on Dask (``dask.distributed``: a :class:`LocalCluster` of
   ``workers`` single-threaded processes, or the scheduler at ``scheduler``),
   with a progress bar over completed tasks. Workers write their partitions
-  themselves; only small summaries come back.
+  themselves; only small summaries come back. Before the clock starts, every
+  process builds the chain of each profile once
+  (:func:`fmcw.archive.tasks.prepare_worker`); a local cluster's workers get
+  their tasks up front, run without Dask's statistical profiler and without
+  its ``MALLOC_TRIM_THRESHOLD_`` (see :func:`local_cluster`).
 """
 
 from __future__ import annotations
