@@ -7,7 +7,7 @@ images (``encode``) and the network at batch 1 (``model``). Frames: a
 simulated person seen by the paper's two radars (default the packaged
 mm-Pose AWR1642 profile), computed once and cycled.
 
-The inference backends of :mod:`live.inference` (torch eager, TorchScript,
+The inference backends of :mod:`pose.inference` (torch eager, TorchScript,
 int8, the low-rank network, ONNX Runtime at one thread) are measured side by
 side on the encoded frames; the end-to-end run uses the fastest whose
 predictions stay within ``--tolerance-cm`` of fp32 (what ``fmcw live
@@ -22,13 +22,17 @@ OpenMP (torch at one thread), unless ``--in-process``.
 
 The causal temporal model (``fmcw pose train --model temporal``) is timed
 the same way, on the same frames, as ``temporal``: its rolling window (one
-new frame per call, :class:`live.inference.RollingWindow`) in place of the
+new frame per call, :class:`pose.inference.RollingWindow`) in place of the
 1-frame network, with the faster of its backends within tolerance. Its model
 is ``--temporal-model`` (a checkpoint), else an untrained default
 ``TemporalNet`` of ``--window`` frames; ``--no-temporal`` leaves it out.
 When ``--model`` itself is temporal, ``temporal`` repeats the main figures.
 
-``--json`` prints ``{"e2e": {"median_ms", "p99_ms"}, "stages": {"chain_r1",
+``e2e_cpu`` is the same loop's CPU time (``time.thread_time``): what a frame
+costs with the core to itself, without the time other processes held it (on
+a shared machine the wall-clock p99 measures those).
+
+``--json`` prints ``{"e2e": {"median_ms", "p99_ms"}, "e2e_cpu": {...}, "stages": {"chain_r1",
 "chain_r2", "encode", "model"}, "backend", "frames_per_s_one_core",
 "frames_per_s_all_cores", ...}`` (stages in median ms), plus ``backends``
 (each backend's batch-1 median/p99 ms and its difference from fp32 in cm)
@@ -79,6 +83,7 @@ def _model(path, window=None):
         return model
     import numpy as np
 
+    from fmcw.pointcloud import DEFAULT_POWER_FIELD
     from pose.checkpoint import PoseModel
     from pose.encode import ImageEncoder
     from pose.model import MmPoseNet, TemporalConfig, TemporalNet
@@ -86,7 +91,9 @@ def _model(path, window=None):
     enc = ImageEncoder(bounds={"depth_m": (0.0, 6.0), "lateral_m": (-3.0, 3.0), "elevation_m": (-1.0, 3.0),
                                "power_xy_db": (0.0, 80.0), "power_xz_db": (0.0, 80.0)})
     net = MmPoseNet() if window is None else TemporalNet(TemporalConfig(window=int(window)))
-    return PoseModel(net.eval(), enc, np.zeros((25, 3), np.float32), info={"two_radar": True})
+    # as if trained on the simulated pose dataset: clouds without peak grouping, the default power field
+    summary = {"peak_grouping": False, "power_field": DEFAULT_POWER_FIELD}
+    return PoseModel(net.eval(), enc, np.zeros((25, 3), np.float32), info={"two_radar": True, "provenance": summary})
 
 
 def _stats_ms(seconds) -> dict:
@@ -98,7 +105,7 @@ def _stats_ms(seconds) -> dict:
 
 def _temporal(cfg, model, xs, sim, frames, backend_repeat, tolerance_cm, path, window, main=None) -> dict:
     """The e2e loop with the temporal model's rolling window: its backends, the chosen one, model and e2e times."""
-    from live.inference import choose_backend, compare_backends
+    from pose.inference import choose_backend, compare_backends
 
     if main is not None:  # --model is temporal: the main run is this one
         return {"model": path, "window": int(model.window), "backend": main["backend"], "backends": main["backends"],
@@ -114,49 +121,60 @@ def _temporal(cfg, model, xs, sim, frames, backend_repeat, tolerance_cm, path, w
             "model_ms": _stats_ms(t["model"]), "e2e": _stats_ms(t["e2e"]), "target_model_ms": 2.0}
 
 
-class _Frame:
-    """What the e2e loop needs from one radar frame: a timestamp and an index."""
+def _loops(cfg, model, mountings) -> dict:
+    """One :class:`fmcw.chain.FrameLoop` per radar, its chain made as the model's training clouds were
+    (:func:`fmcw.provenance.pose_chain_options` of the checkpoint's provenance)."""
+    from fmcw.chain import Chain, FrameLoop
+    from fmcw.provenance import pose_chain_options
 
-    def __init__(self, t):
-        self.timestamp_s = t
+    summary = model.info.get("provenance")
+    return {r: FrameLoop(Chain(cfg, mounting=m, **pose_chain_options(summary, r))) for r, m in mountings.items()}
 
 
 def _loop(cfg, model, predict, frames, n, time_stages=True):
     """Run ``n`` frames through chain R-1, chain R-2, association, encoding and the model; per-stage seconds."""
+    import gc
     import time
 
     import numpy as np
 
-    from fmcw.chain import Chain
+    from fmcw.provenance import pose_power_field
     from live.associate import Associator
     from live.pipeline import cloud_xyzp
     from pose.data import Clouds
 
-    chains = {r: Chain(cfg, mounting=m, peak_grouping=False) for r, m in frames["mountings"].items()}
+    loops = _loops(cfg, model, frames["mountings"])
+    power_field = pose_power_field(model.info.get("provenance"))
     assoc = Associator(0.5 * float(cfg.frame_period_s))
     enc = model.encoder
     period = float(cfg.frame_period_s)
     a1, a2 = frames["R-1"], frames["R-2"]
     m = len(a1)
-    for k in range(min(m, 3)):  # warm-up: compile or load the kernels, touch the buffers
-        chains["R-1"](a1[k]), chains["R-2"](a2[k])
-    out = {s: np.empty(n) for s in ("chain_r1", "chain_r2", "associate", "encode", "model", "e2e")}
-    pc = time.perf_counter
+    for radar, loop in loops.items():  # warm-up: compile or load the kernels; calibDcRangeSig from the scene
+        loop.warm_up()
+        loop.calibrate(frames[radar])
+    l1, l2 = loops["R-1"], loops["R-2"]
+    out = {s: np.empty(n) for s in ("chain_r1", "chain_r2", "associate", "encode", "model", "e2e", "e2e_cpu")}
+    gc.collect()
+    gc.freeze()  # what exists now (torch, the chains) is never scanned again: no long collection inside a frame
+    pc, tc = time.perf_counter, time.thread_time
     for i in range(n):
         k = i % m
+        c0 = tc()
         t0 = pc()
-        c1 = chains["R-1"](a1[k], frame=i, timestamp_s=i * period)
+        c1 = l1.step(a1[k], i, i * period)
         t1 = pc()
-        c2 = chains["R-2"](a2[k], frame=i, timestamp_s=i * period + 0.002)
+        c2 = l2.step(a2[k], i, i * period + 0.002)
         t2 = pc()
         assoc.add("R-1", i * period, c1)
         pair = assoc.add("R-2", i * period + 0.002, c2)
         t3 = pc()
-        p1, p2 = cloud_xyzp(pair[0]), cloud_xyzp(pair[1])
+        p1, p2 = cloud_xyzp(pair[0], power_field), cloud_xyzp(pair[1], power_field)
         x = enc.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)])))
         t4 = pc()
         joints = predict(x)
         t5 = pc()
+        out["e2e_cpu"][i] = tc() - c0
         if joints.shape != (1, 25, 3):
             raise RuntimeError(f"the model gave {joints.shape}, not (1, 25, 3)")
         for s, v in (("chain_r1", t1 - t0), ("chain_r2", t2 - t1), ("associate", t3 - t2), ("encode", t4 - t3),
@@ -177,7 +195,7 @@ def _throughput_worker(cfg_path, model_path, backend, n, scene_frames, seed):
     import torch
 
     from fmcw.config import load_config
-    from live.inference import build_backend
+    from pose.inference import build_backend
 
     torch.set_num_threads(1)
     cfg = load_config(cfg_path)
@@ -199,7 +217,7 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
 
     from fmcw.config import load_config
     from fmcw.errors import ParameterError
-    from live.inference import build_backend, choose_backend, compare_backends
+    from pose.inference import build_backend, choose_backend, compare_backends
     from live.pipeline import cloud_xyzp
     from pose.data import Clouds
 
@@ -208,12 +226,15 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
     model = _model(model_path)
     sim = _simulate(cfg, scene_frames, seed)
     # the backends compared on the encoded frames of this scene
-    from fmcw.chain import Chain
+    from fmcw.provenance import pose_power_field
 
-    chains = {r: Chain(cfg, mounting=m, peak_grouping=False) for r, m in sim["mountings"].items()}
+    loops = _loops(cfg, model, sim["mountings"])
+    power_field = pose_power_field(model.info.get("provenance"))
+    for radar, loop in loops.items():
+        loop.calibrate(sim[radar])
     xs = []
     for k in range(len(sim["R-1"])):
-        p1, p2 = cloud_xyzp(chains["R-1"](sim["R-1"][k])), cloud_xyzp(chains["R-2"](sim["R-2"][k]))
+        p1, p2 = (cloud_xyzp(loops[r].step(sim[r][k], k), power_field) for r in ("R-1", "R-2"))
         xs.append(model.encoder.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)]))))
     xs = np.concatenate(xs)
     table = compare_backends(model.net, xs, repeat=int(backend_repeat))
@@ -249,6 +270,7 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
         temporal = _temporal(cfg, tmodel, xs, sim, frames, backend_repeat, tolerance_cm, temporal_model, window)
     return {
         "e2e": e2e,
+        "e2e_cpu": _stats_ms(t["e2e_cpu"]),
         "stages": {k: float(np.median(ms[k])) for k in ("chain_r1", "chain_r2", "encode", "model")},
         "backend": chosen,
         "frames_per_s_one_core": 1e3 / e2e_med,
@@ -260,7 +282,7 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
         "tolerance_cm": float(tolerance_cm),
         "model": model_path or "untrained mm-Pose (paper architecture)",
         "frames": int(frames),
-        "fft_backend": chains["R-1"].fft_backend,
+        "fft_backend": loops["R-1"].chain.fft_backend,
         "target_p99_ms": 3.0,
     }
 
@@ -287,7 +309,8 @@ def run(args) -> dict:
 def format_result(r: dict) -> str:
     lines = [f"end to end (2 radars, ADC in memory -> skeleton), one core, backend {r['backend']}: "
              f"median {r['e2e']['median_ms']:.2f} ms, p99 {r['e2e']['p99_ms']:.2f} ms "
-             f"(target p99 <= {r['target_p99_ms']:g} ms)",
+             f"(target p99 <= {r['target_p99_ms']:g} ms); CPU time of the thread: median "
+             f"{r['e2e_cpu']['median_ms']:.2f} ms, p99 {r['e2e_cpu']['p99_ms']:.2f} ms",
              "stages (median ms): " + ", ".join(f"{k} {v:.3f}" for k, v in r["stages"].items())
              + f", associate {r['associate_ms']:.4f}",
              f"frames/s: one core {r['frames_per_s_one_core']:.0f}, all cores ({r['workers']} workers) "

@@ -42,6 +42,7 @@ clutter removal and detection-matrix accumulation.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -73,7 +74,8 @@ from .dsp.range_doppler import (
 from .errors import ParameterError
 from .pointcloud import POINT_DTYPE, PointCloud
 
-__all__ = ["Chain", "ChainSettings", "STAGES", "default_cfar", "resolve_settings"]
+__all__ = ["Chain", "ChainSettings", "FrameLoop", "ProcessedFrame", "STAGES", "default_cfar", "process_frames",
+           "resolve_settings"]
 
 #: Stage names of :attr:`Chain.timings`, in processing order.
 STAGES = ("convert", "range_fft", "doppler", "cfar", "locate")
@@ -148,6 +150,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
     """The :class:`ChainSettings` of ``cfg`` with these options: what :class:`Chain` and
     :class:`fmcw.reference.ReferenceChain` both run (one resolution, two implementations)."""
     n_loops, n_tx, n_rx, n_samples = cfg.n_loops, cfg.n_tx, cfg.n_rx, cfg.n_samples
+    proc = cfg.processing  # the processing commands, typed once by the profile (never re-read here)
     nv = n_tx * n_rx
     complex_adc = bool(cfg.complex_adc)
     n_rfft = cfg.range_fft_size if n_range_fft is None else int(n_range_fft)
@@ -173,7 +176,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
             if not isinstance(given, CfarParams):
                 raise ParameterError(f"cfar_{direction} must be a CfarParams, got {type(given).__name__}")
             return given
-        s = cfg.cfar_range if direction == "range" else cfg.cfar_doppler
+        s = proc.cfar_range if direction == "range" else proc.cfar_doppler
         if cfar_pfa is not None:
             mode = cfar_mode or (s.average_mode if s is not None else ("CASO" if direction == "range" else "CA"))
             g = s.guard_cells if s is not None else 4
@@ -190,11 +193,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         if p.domain != want:
             raise ParameterError(f"{name} is in the {p.domain} domain but detection = {form!r} needs {want}")
     if cfar_order == "cfg":
-        order = ("range", "doppler")
-        for c in cfg.commands:
-            if c.name == "cfarCfg":
-                order = ("range", "doppler") if int(c["procDirection"]) == 0 else ("doppler", "range")
-                break
+        order = ("range", "doppler") if proc.cfar_first == "range" else ("doppler", "range")
     elif cfar_order in ("range-doppler", ("range", "doppler")):
         order = ("range", "doppler")
     elif cfar_order in ("doppler-range", ("doppler", "range")):
@@ -203,8 +202,8 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         raise ParameterError(f"cfar_order = {cfar_order!r} is not one of 'range-doppler', 'doppler-range', 'cfg'")
 
     # ---- optional steps
-    clutter = bool(cfg.clutter_removal) if clutter_removal is None else bool(clutter_removal)
-    dc = cfg.calib_dc_range_sig if calib_dc_range_sig is None else calib_dc_range_sig
+    clutter = bool(proc.clutter_removal) if clutter_removal is None else bool(clutter_removal)
+    dc = proc.calib_dc_range_sig if calib_dc_range_sig is None else calib_dc_range_sig
     dc_bins, dc_avg = None, 0
     if dc is not None and dc is not False:
         if dc is True:
@@ -216,7 +215,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
             if not complex_adc:
                 dc_bins = dc_bins[dc_bins < n_range]
             dc_avg = max(1, int(dc.n_average))
-    pg = cfg.peak_grouping if peak_grouping is None else peak_grouping
+    pg = proc.peak_grouping if peak_grouping is None else peak_grouping
     if pg is True:
         g_r, g_d, g_s, g_lim = True, True, 1, None
     elif pg is False or pg is None:
@@ -227,7 +226,7 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         g_lim = None
         if pg.start_range_index is not None and pg.end_range_index is not None:
             g_lim = (int(pg.start_range_index), int(pg.end_range_index))
-    mob = cfg.multi_obj_beamforming if multi_obj_beamforming is None else multi_obj_beamforming
+    mob = proc.multi_obj_beamforming if multi_obj_beamforming is None else multi_obj_beamforming
     if mob is None or mob is False:
         mthr = None
     elif isinstance(mob, (int, float)) and not isinstance(mob, bool):
@@ -236,9 +235,9 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         mthr = 0.5
     else:
         mthr = float(mob.threshold) if mob.enabled else None
-    ext = bool(cfg.extended_max_velocity) if extended_max_velocity is None else bool(extended_max_velocity)
-    bias = (cfg.range_bias_m or 0.0) if range_bias_m is None else float(range_bias_m)
-    comp = cfg.rx_phase_comp if rx_phase_comp is None else np.asarray(rx_phase_comp, dtype=np.complex128)
+    ext = bool(proc.extended_max_velocity) if extended_max_velocity is None else bool(extended_max_velocity)
+    bias = (proc.range_bias_m or 0.0) if range_bias_m is None else float(range_bias_m)
+    comp = proc.rx_phase_comp if rx_phase_comp is None else np.asarray(rx_phase_comp, dtype=np.complex128)
     if comp is None:
         comp = np.ones(nv, np.complex128)
     comp = np.asarray(comp, dtype=np.complex128).reshape(-1)
@@ -248,12 +247,12 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
     range_bin_m = cfg.range_bin_m(n_rfft)
     velocity_bin_mps = cfg.velocity_bin_mps(n_dop)
     fov_r = None
-    if cfar_fov and cfg.cfar_fov_range_m is not None:
-        fov_r = range_limits_bins(cfg.cfar_fov_range_m, range_bin_m)
-    fov_v = cfg.cfar_fov_velocity_mps if cfar_fov else None
+    if cfar_fov and proc.cfar_fov_range_m is not None:
+        fov_r = range_limits_bins(proc.cfar_fov_range_m, range_bin_m)
+    fov_v = proc.cfar_fov_velocity_mps if cfar_fov else None
     aoa = None
-    if aoa_fov and cfg.aoa_fov is not None:
-        a = cfg.aoa_fov
+    if aoa_fov and proc.aoa_fov is not None:
+        a = proc.aoa_fov
         aoa = (a.min_azimuth_deg, a.max_azimuth_deg, a.min_elevation_deg, a.max_elevation_deg)
     if max_points is not None and int(max_points) < 1:
         raise ParameterError(f"max_points = {max_points} is outside the allowed range [1, inf]")
@@ -446,17 +445,11 @@ class Chain:
             Of the (first) frame; a batch counts on by one frame and one
             frame period.
         """
-        x = np.asarray(adc)
+        x = self._checked(adc)
         s = self.settings
         base = (s.n_loops, s.n_tx, s.n_rx, s.n_samples)
-        if np.iscomplexobj(x) or not s.complex_adc:
-            nd = 4
-        else:
-            nd = 5
-            base = base + (2,)
-        if x.ndim < nd or x.shape[x.ndim - nd:] != base:
-            raise ParameterError(f"adc has shape {x.shape}; this chain expects {base} (optionally after batch axes)"
-                                 f" of {'complex' if nd == 4 and s.complex_adc else 'int16'} data")
+        nd = 4 if (np.iscomplexobj(x) or not s.complex_adc) else 5
+        base = base + (2,) * (nd - 4)
         if x.ndim == nd:
             return self._frame(x, int(frame), float(timestamp_s))
         lead = x.shape[: x.ndim - nd]
@@ -467,13 +460,47 @@ class Chain:
             return out
         return np.array(out, dtype=object).reshape(lead).tolist()
 
-    def process(self, frames, first_frame=0, first_timestamp_s=0.0):
-        """Yield one cloud per frame of an iterable."""
-        period = self.cfg.frame_period_s
-        for i, f in enumerate(frames):
-            yield self(f, first_frame + i, first_timestamp_s + i * period)
+    # ------------------------------------------------------------------ calibDcRangeSig
+
+    @property
+    def dc_reference_frames(self) -> int:
+        """Frames whose chirps calibDcRangeSig averages (``ceil(n_average / n_loops)``; 0 when off)."""
+        s = self.settings
+        return 0 if s.dc_bins is None else -(-s.dc_n_average // s.n_loops)
+
+    def calibrate_dc(self, adc) -> bool:
+        """Add one frame's chirps to the DC range-signature calibration (convert and range FFT only).
+
+        Returns True once calibrated (or when calibDcRangeSig is off); the
+        frame itself gives no points. :func:`process_frames` calibrates this
+        way from the capture's first frames before any frame is processed.
+        """
+        s = self.settings
+        if s.dc_bins is None or self._dc_sig is not None:
+            return True
+        self._convert(self._checked(adc, single=True))
+        self._dc_calibrate(self._range_fft())
+        return self._dc_sig is not None
+
+    def finish_dc_calibration(self) -> None:
+        """End the calibration with the chirps seen so far (a capture shorter than the reference frames)."""
+        if self.settings.dc_bins is not None and self._dc_sig is None and self._dc_count:
+            self._dc_sig = (self._dc_sum / self._dc_count).astype(np.complex64)
 
     # ------------------------------------------------------------------ stages
+
+    def _checked(self, adc, single=False):
+        """``adc`` as an array of this chain's frame shape (after batch axes unless ``single``)."""
+        x = np.asarray(adc)
+        s = self.settings
+        base = (s.n_loops, s.n_tx, s.n_rx, s.n_samples)
+        nd = 4 if (np.iscomplexobj(x) or not s.complex_adc) else 5
+        base = base + (2,) * (nd - 4)
+        if x.ndim < nd or x.shape[x.ndim - nd:] != base or (single and x.ndim != nd):
+            raise ParameterError(f"adc has shape {x.shape}; this chain expects {base}"
+                                 f"{'' if single else ' (optionally after batch axes)'}"
+                                 f" of {'complex' if nd == 4 and s.complex_adc else 'int16'} data")
+        return x
 
     def _convert(self, x):
         s = self.settings
@@ -616,3 +643,139 @@ class Chain:
         s = self.settings
         shape = (s.n_doppler, s.n_virtual, s.n_range)
         return (self._dre.reshape(shape) + 1j * self._dim.reshape(shape)).astype(np.complex64)
+
+
+# ---------------------------------------------------------------------------- the frame loop
+
+
+@dataclass
+class ProcessedFrame:
+    """One frame through :func:`process_frames`.
+
+    Attributes
+    ----------
+    index : int
+        Frame index in the capture (the cloud's ``frame``).
+    timestamp_s : float
+        ``index * frame_period_s`` (the cloud's ``timestamp_s``).
+    complete : bool
+        False for a frame with lost (zero-filled) or missing data.
+    adc : numpy.ndarray
+        The frame's int16 samples.
+    cloud : PointCloud or None
+        The chain's points; None when the loop runs without a chain (reading only).
+    """
+
+    index: int
+    timestamp_s: float
+    complete: bool
+    adc: np.ndarray
+    cloud: PointCloud | None
+
+
+class FrameLoop:
+    """The one frame loop of the toolkit: what every command, the archive, the plots, ``bench e2e`` and ``live``
+    do with a frame.
+
+    - **warm-up** (:meth:`warm_up`): the chain's kernels compiled (or loaded from numba's cache) on a frame of
+      zeros before any timed frame; the chain's state is reset after it.
+    - **DC calibration** (calibDcRangeSig, :meth:`calibrate`): the signature is the mean of the first
+      ``dc_n_average`` chirps of the capture (its first :attr:`Chain.dc_reference_frames` frames), computed
+      before the first processed frame whatever that frame is, so frame ``k`` gives the same points from
+      ``fmcw process --frames k:``, an archive partition, ``fmcw plot --frame k`` or a replay. A stream with
+      no capture behind it (a live board) calibrates on its first frames as they come, as TI's demo does.
+    - **damaged frames**: counted (:attr:`damaged`), processed as read (lost data zero-filled).
+    - **timestamps**: ``index * frame_period_s`` unless the source gives its own.
+
+    ``chain`` None reads frames without processing them (``fmcw capture export``).
+    """
+
+    def __init__(self, chain, *, frame_period_s=None):
+        self.chain = chain
+        if frame_period_s is None:  # reading only, without a period: the timestamps are not known (NaN)
+            frame_period_s = chain.cfg.frame_period_s if chain is not None else math.nan
+        self.frame_period_s = float(frame_period_s)
+        self.n_frames = 0
+        self.damaged = 0
+        self.n_points = 0
+
+    def warm_up(self) -> None:
+        """Run the chain once on a frame of zeros (compile its kernels), then reset its state."""
+        if self.chain is None:
+            return
+        s = self.chain.settings
+        shape = (s.n_loops, s.n_tx, s.n_rx, s.n_samples) + ((2,) if s.complex_adc else ())
+        self.chain(np.zeros(shape, np.int16))
+        self.chain.reset()
+
+    def calibrate(self, frames) -> int:
+        """calibDcRangeSig from the reference frames ``frames`` (a capture, or a sequence of ADC frames).
+
+        Starts the calibration afresh; returns the frames used (0 when calibDcRangeSig is off).
+        """
+        chain = self.chain
+        if chain is None or chain.settings.dc_bins is None:
+            return 0
+        chain.reset()
+        if hasattr(frames, "n_complete_frames"):
+            n = min(chain.dc_reference_frames, int(frames.n_complete_frames))
+            ref = (frames.frame(k).adc for k in range(n))
+        else:
+            ref = list(itertools.islice(frames, chain.dc_reference_frames))
+            n = len(ref)
+        for adc in ref:
+            chain.calibrate_dc(adc)
+        chain.finish_dc_calibration()
+        return n
+
+    def step(self, adc, index: int, timestamp_s=None, *, complete: bool = True):
+        """One frame: its :class:`PointCloud` (None without a chain), counted."""
+        t = int(index) * self.frame_period_s if timestamp_s is None else float(timestamp_s)
+        self.n_frames += 1
+        self.damaged += not complete
+        if self.chain is None:
+            return None
+        cloud = self.chain(adc, frame=int(index), timestamp_s=t)
+        self.n_points += len(cloud)
+        return cloud
+
+    def run(self, capture, frames, *, allow_partial: bool = False):
+        """Yield a :class:`ProcessedFrame` for each index of ``frames`` of ``capture`` (calibrated first)."""
+        self.calibrate(capture)
+        for k in frames:
+            f = capture.frame(k, allow_partial=allow_partial)
+            t = int(f.index) * self.frame_period_s
+            cloud = self.step(f.adc, f.index, t, complete=f.complete)
+            yield ProcessedFrame(int(f.index), t, bool(f.complete), f.adc, cloud)
+
+
+def process_frames(capture, chain, frames=None, *, allow_partial: bool = False, loop: FrameLoop | None = None):
+    """Frames ``frames`` (indices; default all complete frames) of an open ``capture`` through ``chain``.
+
+    The one frame loop (:class:`FrameLoop`): DC calibration from the capture's first frames, damaged frames
+    counted, timestamps ``index * frame_period_s``. Pass ``loop`` to read its counters afterwards
+    (``loop.damaged``, ``loop.n_points``); ``chain`` None reads the frames only.
+
+    Yields
+    ------
+    ProcessedFrame
+
+    Examples
+    --------
+    >>> from fmcw.config import RadarConfig
+    >>> cfg = RadarConfig.default().replace(n_loops=16, n_samples=64)
+    >>> class Zeros:  # anything with n_complete_frames and frame(k) is a capture here
+    ...     n_complete_frames = 3
+    ...     def frame(self, k, allow_partial=False):
+    ...         from fmcw.capture import CaptureFrame
+    ...         return CaptureFrame(k, np.zeros((16, 2, 4, 64, 2), np.int16))
+    >>> [(f.index, len(f.cloud)) for f in process_frames(Zeros(), Chain(cfg), range(1, 3))]
+    [(1, 0), (2, 0)]
+    """
+    if loop is None:
+        loop = FrameLoop(chain)
+    elif loop.chain is not chain:
+        raise ParameterError("process_frames: loop was built for another chain")
+    if frames is None:
+        frames = range(int(capture.n_complete_frames))
+    return loop.run(capture, frames, allow_partial=allow_partial)

@@ -461,7 +461,8 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
     Returns
     -------
     dict
-        ``output``, ``frame`` (the index drawn), ``kind``, ``n_points``.
+        ``output``, ``frame`` (the index drawn), ``kind``, ``n_points``, ``cloud`` (the frame's
+        :class:`~fmcw.pointcloud.PointCloud`, from :func:`fmcw.chain.process_frames` as ``fmcw process`` makes it).
     """
     if kind not in CAPTURE_KINDS:
         raise ParameterError(f"--kind = {kind!r} is not one of {CAPTURE_KINDS}")
@@ -472,8 +473,10 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
         raise ParameterError(f"{name}: no complete frame to plot; nothing written to {os.fspath(output)}")
     if not 0 <= k < n:
         raise ParameterError(f"--frame = {frame} is outside the allowed range [{-n}, {n - 1}]")
-    adc = capture[k]
-    cloud = chain(adc, frame=k, timestamp_s=k * chain.cfg.frame_period_s)
+    from .chain import process_frames
+
+    (done,) = process_frames(capture, chain, [k])
+    adc, cloud = done.adc, done.cloud
     if kind == "points":
         from .provenance import chain_provenance
 
@@ -481,7 +484,7 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
             raise ParameterError(f"{name} frame {k}: no points; nothing written to {os.fspath(output)}")
         prov = chain_provenance(chain, source=name, producer="fmcw plot")
         _save_figure(clouds_figure([cloud], prov, kind=view, color=color, title=f"{name} ", what=name), output)
-        return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud)}
+        return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud), "cloud": cloud}
 
     import matplotlib
 
@@ -496,7 +499,7 @@ def plot_capture_frame(capture, chain, output, *, frame=0, kind="range-doppler",
         plt.close(fig)
         raise
     _save_figure(fig, output)
-    return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud)}
+    return {"output": os.fspath(output), "frame": int(k), "kind": kind, "n_points": len(cloud), "cloud": cloud}
 
 
 def detection_db(detection, settings) -> np.ndarray:

@@ -21,6 +21,7 @@ x = R·cos(el)·sin(az), y = R·cos(el)·cos(az), z = R·sin(el).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import zipfile
@@ -32,6 +33,8 @@ from numpy.lib import format as npy_format
 
 from .errors import CaptureError, FmcwError, ParameterError
 from .limits import check_limit
+from .provenance_record import (MAX_PROVENANCE_BYTES, NPZ_KEY, PROVENANCE_FORMAT, PROVENANCE_VERSION,  # noqa: F401
+                                decode_provenance, encode_provenance)
 from .untrusted import open_untrusted
 
 __all__ = [
@@ -208,8 +211,6 @@ def save_npz(path, clouds, *, provenance: dict | None = None) -> None:
     The file is written beside ``path`` and renamed into place, so a failed
     write leaves no partial file and never replaces what was there.
     """
-    from .provenance import NPZ_KEY, encode_provenance
-
     clouds = list(clouds)
     counts = np.array([len(c) for c in clouds], dtype=np.int64)
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
@@ -427,8 +428,6 @@ def read_provenance(path_or_npz, *, prefix: str = "") -> dict | None:
 
 
 def _provenance_of(npz, prefix):
-    from .provenance import MAX_PROVENANCE_BYTES, NPZ_KEY, decode_provenance
-
     key = f"{prefix}{NPZ_KEY}"
     if key not in npz:
         return None

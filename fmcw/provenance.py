@@ -64,6 +64,16 @@ import numpy as np
 
 from .errors import CaptureError, ParameterError
 from .pointcloud import POWER_FIELDS
+# the record's stored form (format, member name, encoding, schema) has a module of its own
+from .provenance_record import (
+    MAX_PROVENANCE_BYTES,
+    NPZ_KEY,
+    PROVENANCE_FORMAT as FORMAT,
+    PROVENANCE_VERSION as VERSION,
+    check_provenance,
+    decode_provenance,
+    encode_provenance,
+)
 
 __all__ = [
     "FORMAT",
@@ -79,21 +89,17 @@ __all__ = [
     "decode_provenance",
     "check_provenance",
     "pose_summary",
+    "pose_chain_options",
+    "pose_power_field",
     "compare_provenance",
     "describe_value",
 ]
 
-FORMAT = "fmcw-point-provenance"
-VERSION = 1
-#: Name of the NPZ member holding the record.
-NPZ_KEY = "provenance"
 #: Fields of a pose summary whose mismatch changes what a model sees.
 POSE_FIELDS = ("peak_grouping", "clutter_removal", "mounting", "mounting_r2", "power_field")
 #: Tolerances when comparing mountings.
 MOUNT_POSITION_TOL_M = 0.01
 MOUNT_ANGLE_TOL_DEG = 0.5
-#: Largest provenance text accepted (a profile is at most 1 MiB).
-MAX_PROVENANCE_BYTES = 4 << 20
 #: Characters of a value :func:`describe_value` writes into a message.
 _MAX_DESCRIBED_CHARS = 120
 
@@ -189,31 +195,32 @@ def onchip_provenance(cfg=None, *, source=None, producer: str = "fmcw board stre
              "multi_obj_threshold": None, "range_bias_m": None}
     board = None
     if cfg is not None:
-        pg = cfg.peak_grouping
+        proc = cfg.processing  # what the firmware was told to do, typed once by the profile
+        pg = proc.peak_grouping
         if pg is not None and not isinstance(pg, bool):
             chain["peak_grouping_range"] = bool(pg.range_enabled)
             chain["peak_grouping_doppler"] = bool(pg.doppler_enabled)
             chain["peak_grouping"] = bool(pg.range_enabled or pg.doppler_enabled)
         elif isinstance(pg, bool):
             chain["peak_grouping"] = chain["peak_grouping_range"] = chain["peak_grouping_doppler"] = pg
-        if cfg.clutter_removal is not None:
-            chain["clutter_removal"] = bool(cfg.clutter_removal)
+        if proc.clutter_removal is not None:
+            chain["clutter_removal"] = bool(proc.clutter_removal)
         cfar = {}
-        for direction, p in (("range", cfg.cfar_range), ("doppler", cfg.cfar_doppler)):
+        for direction, p in (("range", proc.cfar_range), ("doppler", proc.cfar_doppler)):
             if p is not None:
                 cfar[direction] = {"mode": p.average_mode, "guard_cells": int(p.guard_cells),
                                    "window_cells": int(p.window_cells), "threshold_db": float(p.threshold_db),
                                    "cyclic": bool(p.cyclic)}
         chain["cfar"] = cfar or None
-        chain["cfar_fov_range_m"] = _pair(cfg.cfar_fov_range_m)
-        chain["cfar_fov_velocity_mps"] = _pair(cfg.cfar_fov_velocity_mps)
-        if cfg.aoa_fov is not None:
-            a = cfg.aoa_fov
+        chain["cfar_fov_range_m"] = _pair(proc.cfar_fov_range_m)
+        chain["cfar_fov_velocity_mps"] = _pair(proc.cfar_fov_velocity_mps)
+        if proc.aoa_fov is not None:
+            a = proc.aoa_fov
             chain["aoa_fov_deg"] = [float(a.min_azimuth_deg), float(a.max_azimuth_deg),
                                     float(a.min_elevation_deg), float(a.max_elevation_deg)]
-        if cfg.extended_max_velocity is not None:
-            chain["extended_velocity"] = bool(cfg.extended_max_velocity)
-        from .dsp.angle import board_for_config
+        if proc.extended_max_velocity is not None:
+            chain["extended_velocity"] = bool(proc.extended_max_velocity)
+        from .boards import board_for_config
 
         try:
             board = board_for_config(cfg).name
@@ -231,146 +238,6 @@ def onchip_provenance(cfg=None, *, source=None, producer: str = "fmcw board stre
         "power_fields": list(power_fields),
         "toolkit_version": _version(),
     }
-
-
-def encode_provenance(record: dict) -> np.ndarray:
-    """The record as UTF-8 JSON in a 1-D ``uint8`` array (the NPZ member :data:`NPZ_KEY`)."""
-    if not isinstance(record, dict):
-        raise ParameterError(f"provenance must be a dict, got {type(record).__name__}")
-    try:
-        text = json.dumps(record, sort_keys=True, allow_nan=False)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"provenance is not plain JSON data: {exc}") from None
-    return np.frombuffer(text.encode("utf-8"), dtype=np.uint8).copy()
-
-
-def decode_provenance(array, *, what: str = "provenance", expected_format: str = FORMAT) -> dict:
-    """The record stored by :func:`encode_provenance`; :class:`CaptureError` naming ``what`` when it is not one.
-
-    ``expected_format`` is the record's ``format`` (a track file's is ``"fmcw-tracks"``).
-    """
-    a = np.asarray(array)
-    if a.dtype.kind == "U" and a.ndim == 0:  # tolerated: the text as a 0-d string array
-        raw = str(a[()]).encode("utf-8")
-    elif a.dtype == np.uint8 and a.ndim == 1:
-        raw = a.tobytes()
-    else:
-        raise CaptureError(f"{what}: expected UTF-8 JSON as a 1-D uint8 array, got dtype {a.dtype} shape {a.shape}")
-    if len(raw) > MAX_PROVENANCE_BYTES:
-        raise CaptureError(f"{what}: {len(raw)} bytes is more than a provenance record holds "
-                           f"({MAX_PROVENANCE_BYTES})")
-    try:
-        record = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise CaptureError(f"{what}: not valid UTF-8 JSON ({str(exc)[:120]})") from None
-    check_provenance(record, what=what, expected_format=expected_format)
-    return record
-
-
-# ------------------------------------------------------------------ schema
-# Every field is optional (older files lack some; None means not known), but one that is there has its type.
-_BOOL, _NUM, _STR, _INT = "bool", "number", "str", "int"
-_CHAIN_FIELDS = {
-    "on_chip": _BOOL, "peak_grouping": _BOOL, "peak_grouping_range": _BOOL, "peak_grouping_doppler": _BOOL,
-    "clutter_removal": _BOOL, "extended_velocity": _BOOL, "detection": _STR, "multi_obj_threshold": _NUM,
-    "range_bias_m": _NUM, "cfar_fov_range_m": (_NUM, 2), "cfar_fov_velocity_mps": (_NUM, 2),
-    "aoa_fov_deg": (_NUM, 4), "cfar": "cfar",
-}
-_CFAR_FIELDS = {"mode": _STR, "guard_cells": _INT, "window_cells": _INT, "threshold": _NUM, "threshold_db": _NUM,
-                "domain": _STR, "cyclic": _BOOL}
-_MOUNTING_FIELDS = {"position_m": (_NUM, 3), "yaw_deg": _NUM, "pitch_deg": _NUM, "roll_deg": _NUM, "axes": _STR}
-#: Longest string a provenance field may hold (the profile text is bounded by the record's size).
-_MAX_FIELD_CHARS = 4096
-#: Most entries of ``power_fields``.
-_MAX_POWER_FIELDS = 32
-
-
-def _bad(what, key, value, want):
-    from .untrusted import excerpt
-
-    return CaptureError(f"{what}: provenance {key} = {excerpt(value)} is not {want}")
-
-
-def _check_value(what, key, value, kind):
-    if value is None:
-        return
-    if kind == _BOOL:
-        if not isinstance(value, bool):
-            raise _bad(what, key, value, "true, false or null")
-    elif kind in (_NUM, _INT):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-                or (kind == _INT and (not isinstance(value, int) or value < 0)):
-            raise _bad(what, key, value, "a finite number" if kind == _NUM else "a whole number >= 0")
-    elif kind == _STR:
-        if not isinstance(value, str) or len(value) > _MAX_FIELD_CHARS:
-            raise _bad(what, key, value, f"a string of at most {_MAX_FIELD_CHARS} characters")
-    elif isinstance(kind, tuple):
-        item, n = kind
-        if not isinstance(value, list) or len(value) != n:
-            raise _bad(what, key, value, f"a list of {n} numbers")
-        for k, v in enumerate(value):
-            if v is None:
-                raise _bad(what, f"{key}[{k}]", v, "a finite number")
-            _check_value(what, f"{key}[{k}]", v, item)
-    elif kind == "cfar":
-        if not isinstance(value, dict) or not set(value) <= {"range", "doppler"}:
-            raise _bad(what, key, value, "an object with 'range' and 'doppler' settings")
-        for direction, settings in value.items():
-            _check_object(what, f"{key}.{direction}", settings, _CFAR_FIELDS)
-
-
-def _check_object(what, key, value, fields):
-    if value is None:
-        return
-    if not isinstance(value, dict):
-        raise _bad(what, key, value, "an object")
-    for name, kind in fields.items():
-        _check_value(what, f"{key}.{name}", value.get(name), kind)
-
-
-def check_provenance(record, *, what: str = "provenance", expected_format: str = FORMAT) -> dict:
-    """Refuse a record whose fields do not have the types and lengths this module writes.
-
-    Every field may be missing or null (not known); one that is there must be
-    what :func:`chain_provenance` / :func:`onchip_provenance` write: ``chain``
-    an object of booleans, numbers and strings, ``aoa_fov_deg`` 4 numbers and
-    the field-of-view pairs 2, ``mounting.position_m`` 3 finite numbers and
-    the angles finite numbers, ``power_fields`` a list of names, ``version``
-    :data:`VERSION`. Keys it does not know are kept.
-
-    Raises
-    ------
-    CaptureError
-        Naming the field and a short escaped excerpt of its value.
-    """
-    from .untrusted import excerpt
-
-    if not isinstance(record, dict) or record.get("format") != expected_format:
-        kind = "point-file provenance" if expected_format == FORMAT else f"{expected_format} provenance"
-        raise CaptureError(f"{what}: not a {kind} record (format != {expected_format!r})")
-    version = record.get("version")
-    if version is not None and (type(version) is not int or version != VERSION):
-        raise CaptureError(f"{what}: provenance version {excerpt(version)} is not supported (known: {VERSION})")
-    for key in ("producer", "board", "toolkit_version"):
-        _check_value(what, key, record.get(key), _STR)
-    _check_object(what, "source", record.get("source"), {"path": _STR})
-    size = (record.get("source") or {}).get("size_bytes")
-    _check_value(what, "source.size_bytes", size, _INT)
-    prof = record.get("profile")
-    if prof is not None:
-        if not isinstance(prof, dict) or not isinstance(prof.get("text"), str):
-            raise _bad(what, "profile", prof, "an object with the profile's 'text'")
-        _check_value(what, "profile.source", prof.get("source"), _STR)
-    _check_object(what, "chain", record.get("chain"), _CHAIN_FIELDS)
-    _check_object(what, "mounting", record.get("mounting"), _MOUNTING_FIELDS)
-    axes = (record.get("mounting") or {}).get("axes")
-    if axes not in (None, "board", "world"):
-        raise _bad(what, "mounting.axes", axes, "'board' or 'world'")
-    power = record.get("power_fields")
-    if power is not None and (not isinstance(power, list) or len(power) > _MAX_POWER_FIELDS
-                              or not all(isinstance(f, str) and len(f) <= 64 for f in power)):
-        raise _bad(what, "power_fields", power, f"a list of at most {_MAX_POWER_FIELDS} field names")
-    return record
 
 
 # ------------------------------------------------------------------ pose comparison
@@ -444,3 +311,32 @@ def compare_provenance(trained: dict, given: dict, *, fields=POSE_FIELDS) -> tup
         elif t != g:
             mismatches.append((key, t, g))
     return mismatches, unknown
+
+
+def pose_chain_options(summary: dict | None, radar: str = "R-1") -> dict:
+    """The :class:`fmcw.chain.Chain` keywords that make clouds as a pose model's training clouds were made.
+
+    ``summary`` is the model's :func:`pose_summary` (``info["provenance"]`` of a checkpoint); ``radar`` picks
+    the R-1 or R-2 value where the two radars' clouds were made differently. A setting the summary does not
+    know is left to the profile's own command.
+
+    >>> pose_chain_options({"peak_grouping": False, "clutter_removal": {"R-1": True, "R-2": False}}, "R-2")
+    {'peak_grouping': False, 'clutter_removal': False}
+    """
+    out = {}
+    for key in ("peak_grouping", "clutter_removal"):
+        value = (summary or {}).get(key)
+        if isinstance(value, dict):
+            value = value.get(radar)
+        if isinstance(value, bool):
+            out[key] = value
+    return out
+
+
+def pose_power_field(summary: dict | None) -> str:
+    """The point field a pose model's images took their power from (:data:`POWER_FIELDS`; the default when
+    its summary does not say)."""
+    from .pointcloud import DEFAULT_POWER_FIELD
+
+    value = (summary or {}).get("power_field")
+    return value if value in POWER_FIELDS else DEFAULT_POWER_FIELD

@@ -277,7 +277,6 @@ class _Sinks:
 def _handler(args) -> int:
     from fmcw.atomicio import check_output_folder
     from fmcw.errors import FmcwError, ParameterError
-    from fmcw.pointcloud import DEFAULT_POWER_FIELD
     from pose.checkpoint import load_checkpoint
 
     from .pipeline import LiveSession
@@ -319,9 +318,9 @@ def _handler(args) -> int:
         recorder = _Sinks(sinks) if len(sinks) > 1 else sinks[0]
     server = None
     counter = [0]
-    power_field = args.power_field or (model.info.get("provenance") or {}).get("power_field") or DEFAULT_POWER_FIELD
     session = LiveSession(source, model, predict, tolerance_s=args.tolerance_s, queue_frames=args.queue_frames,
-                          power_field=power_field, recorder=recorder, tracker=_tracker(args, source))
+                          power_field=args.power_field, recorder=recorder,  # None: the model's own
+                          tracker=_tracker(args, source))
     if not args.no_web:
         server = LiveServer(args.host, args.port, setup=page_setup(source), metrics=session.metrics,
                             allow_origins=args.allow_origin).start()

@@ -14,6 +14,7 @@ gives them with the drops, the unmatched frames and the frame rate.
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from fmcw.errors import ParameterError
 from fmcw.pointcloud import DEFAULT_POWER_FIELD
+from fmcw.provenance import pose_chain_options, pose_power_field
 
 from .associate import RADARS, Associator
 from .stages import Closed, DropOldestQueue, StageMeter
@@ -86,10 +88,12 @@ class LiveSession:
         Association tolerance of R-1 and R-2 frames.
     queue_frames : int
         Length of each queue.
-    power_field : str
-        Point field feeding the images' power channel (as the model was trained).
+    power_field : str, optional
+        Point field feeding the images' power channel (default the model's own, from its provenance:
+        :func:`fmcw.provenance.pose_power_field`).
     chain_options : dict, optional
-        For :class:`fmcw.chain.Chain` of raw sources (default ``peak_grouping=False``, as the simulated training data).
+        For :class:`fmcw.chain.Chain` of raw sources, over the settings of the model's training clouds
+        (:func:`fmcw.provenance.pose_chain_options` of its provenance; the profile's own where it does not say).
     on_output : callable, optional
         Called with every :class:`Skeleton` (from the pose thread; keep it short).
     recorder : live.record.Recorder, optional
@@ -105,7 +109,7 @@ class LiveSession:
     """
 
     def __init__(self, source, model, predict, *, tolerance_s: float = 0.025, queue_frames: int = 4,
-                 power_field: str = DEFAULT_POWER_FIELD, chain_options=None, on_output=None, recorder=None,
+                 power_field: str | None = None, chain_options=None, on_output=None, recorder=None,
                  tracker=None):
         if model.encoder is None:
             raise ParameterError("the live view needs an image model (mm-Pose), not the mean-pose baseline")
@@ -114,7 +118,8 @@ class LiveSession:
         self.source = source
         self.model = model
         self.predict = predict
-        self.power_field = power_field
+        summary = model.info.get("provenance") if isinstance(model.info, dict) else None
+        self.power_field = power_field or pose_power_field(summary)
         self.on_output = on_output
         self.recorder = recorder
         self.tracker = tracker
@@ -127,11 +132,14 @@ class LiveSession:
         if tracker is not None:  # the tracker and the per-track skeletons, after e2e's end (the whole cloud's)
             self.meters["people"] = StageMeter("people")
         self.chains = {}
+        self.loops = {}
         if source.raw:
-            from fmcw.chain import Chain
+            from fmcw.chain import Chain, FrameLoop
 
-            opts = {"peak_grouping": False, **dict(chain_options or {})}
-            self.chains = {r: Chain(source.cfg, mounting=source.mountings[r], **opts) for r in RADARS}
+            self.chains = {r: Chain(source.cfg, mounting=source.mountings[r],
+                                    **{**pose_chain_options(summary, r), **dict(chain_options or {})})
+                           for r in RADARS}
+            self.loops = {r: FrameLoop(c) for r, c in self.chains.items()}
         self.rd_map = None
         self.frames_out = 0
         self.errors = []
@@ -139,17 +147,18 @@ class LiveSession:
         self._threads = []
         self._started = None
         self._done = threading.Event()
+        self._busy = {}  # stage thread -> True while it holds a frame taken from its queue
 
     # ------------------------------------------------------------------ lifecycle
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the chains' kernels and run the network once, before any frame."""
         from pose.data import Clouds
 
-        for chain in self.chains.values():
-            st = chain.settings
-            shape = (st.n_loops, st.n_tx, st.n_rx, st.n_samples) + ((2,) if st.complex_adc else ())
-            chain(np.zeros(shape, np.int16))
-            chain.reset()
+        for radar, loop in self.loops.items():
+            loop.warm_up()
+            reference = self.source.reference_frames(radar)  # a replayed capture: calibDcRangeSig from its start
+            if reference is not None:
+                loop.calibrate(reference)
         empty = Clouds(np.zeros((0, 5), np.float32), np.array([0, 0]))
         self.predict(self.model.encoder.encode_clouds(empty, empty))
         reset = getattr(self.predict, "reset", None)
@@ -158,6 +167,8 @@ class LiveSession:
 
     def start(self) -> "LiveSession":
         self.warm_up()
+        gc.collect()
+        gc.freeze()  # the model, chains and buffers are never scanned again: no long collection inside a frame
         self._started = time.monotonic()
         # (the queue each stage reads, the stage), in the order frames flow
         workers = [(f"in_{r}", self._radar_loop, r) for r in RADARS] + [("assoc", self._assoc_loop, None),
@@ -198,7 +209,10 @@ class LiveSession:
     def _drain(self):
         """After the source ended: let what is queued go through (bounded wait)."""
         t_end = time.monotonic() + 5.0
-        while time.monotonic() < t_end and any(len(q) for q in self.queues.values()):
+        idle = 0  # two looks in a row with nothing queued and no stage holding a frame
+        while time.monotonic() < t_end and idle < 2:
+            busy = any(len(q) for q in self.queues.values()) or any(self._busy.values())
+            idle = 0 if busy else idle + 1
             time.sleep(0.02)
         time.sleep(0.05)
 
@@ -227,15 +241,16 @@ class LiveSession:
         q_in = self.queues[f"in_{radar}"]
         out = self.queues["assoc"]
         meter = self.meters["chain_r1" if radar == "R-1" else "chain_r2"]
-        chain = self.chains.get(radar)
+        loop = self.loops.get(radar)
         mount = self.source.mountings[radar]
         while True:
             fr = q_in.get()
+            self._busy[radar] = True
             t0 = time.perf_counter()
             if fr.adc is not None:
-                cloud = chain(fr.adc, frame=fr.frame, timestamp_s=fr.timestamp_s)
+                cloud = loop.step(fr.adc, fr.frame, fr.timestamp_s)
                 if radar == "R-1":
-                    self.rd_map = rd_image(chain)
+                    self.rd_map = rd_image(loop.chain)
             else:
                 cloud = fr.cloud
                 if not self.source.world and len(cloud):
@@ -245,6 +260,7 @@ class LiveSession:
                     cloud = type(cloud)(pts, cloud.frame, cloud.timestamp_s)
             meter.add(time.perf_counter() - t0)
             out.put((fr, cloud))
+            self._busy[radar] = False
 
     def _assoc_loop(self):
         q = self.queues["assoc"]
@@ -252,11 +268,13 @@ class LiveSession:
         meter = self.meters["associate"]
         while True:
             fr, cloud = q.get()
+            self._busy["assoc"] = True
             t0 = time.perf_counter()
             pair = self.associator.add(fr.radar, fr.timestamp_s, (fr, cloud))
             meter.add(time.perf_counter() - t0)
             if pair is not None:
                 out.put(pair)
+            self._busy["assoc"] = False
 
     def _pose_loop(self):
         from pose.data import Clouds
@@ -266,6 +284,7 @@ class LiveSession:
         observe_time = getattr(self.predict, "observe_time", None)  # a temporal model's rolling window
         while True:
             (f1, c1), (f2, c2) = q.get()
+            self._busy["pose"] = True
             t0 = time.perf_counter()
             if observe_time is not None:
                 observe_time(f1.timestamp_s)
@@ -297,6 +316,7 @@ class LiveSession:
                 self.recorder.skeleton(sk)
             if self.on_output is not None:
                 self.on_output(sk)
+            self._busy["pose"] = False
 
     # ------------------------------------------------------------------ metrics
     def fps(self) -> float:

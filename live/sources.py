@@ -171,6 +171,11 @@ class Source:
     def _run(self, emit) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def reference_frames(self, radar: str):
+        """The ADC frames a radar's calibDcRangeSig averages when they are known before the stream starts
+        (the start of a replayed capture), else None: the chain then calibrates on the frames as they come."""
+        return None
+
     def stop(self) -> None:
         self._stop.set()
         for t in self._threads:
@@ -656,6 +661,12 @@ class ReplaySource(Source):
             return float(self.cfg.frame_period_s)
         d = np.concatenate(steps)
         return float(np.median(d)) if d.size else 0.05
+
+    def reference_frames(self, radar: str):
+        """The first ADC frames of a replayed capture (what ``fmcw process`` calibrates calibDcRangeSig from)."""
+        if not self.raw:
+            return None
+        return (obj[k] for kind, k, _t, obj in self._streams.get(radar, ()) if kind == "adc")
 
     def _sidecar_mountings(self, side) -> dict:
         out = dict(self.mountings)

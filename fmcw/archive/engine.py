@@ -17,7 +17,11 @@
   serially or on Dask (``dask.distributed``: a :class:`LocalCluster` of
   ``workers`` single-threaded processes, or the scheduler at ``scheduler``),
   with a progress bar over completed tasks. Workers write their partitions
-  themselves; only small summaries come back.
+  themselves; only small summaries come back. Before the clock starts, every
+  process builds the chain of each profile once
+  (:func:`fmcw.archive.tasks.prepare_worker`); a local cluster's workers get
+  their tasks up front, run without Dask's statistical profiler and without
+  its ``MALLOC_TRIM_THRESHOLD_`` (see :func:`local_cluster`).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from pathlib import Path
 
 from ..errors import CaptureError, FmcwError, ParameterError
 from .parquet import TMP_NAME, partition_problem
-from .tasks import ArchiveTask, build_chain, capture_metadata, run_task
+from .tasks import ArchiveTask, build_chain, capture_metadata, prepare_worker, run_task
 
 __all__ = ["ENGINES", "ArchiveResult", "find_captures", "plan_archive", "run_archive", "capture_start_utc",
            "archive_lock", "LOCK_NAME"]
@@ -68,7 +72,7 @@ class ArchiveResult:
     failed : dict
         ``{capture path or id: message}``: captures reported and skipped.
     seconds : float
-        Wall time of the run (tasks only, not the cluster's start).
+        Wall time of the run (tasks only: not the cluster's start, nor each worker building its chains first).
     results : list of dict
         The task summaries.
     """
@@ -426,7 +430,18 @@ def local_cluster(workers=None, **kwargs):
         raise ParameterError(f"--workers = {workers!r} is outside the allowed range [1, inf)")
     opts = dict(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, env=dict(WORKER_ENV))
     opts.update(kwargs)
-    return LocalCluster(**opts)
+    import dask
+
+    # - tasks are alike and known at once: each worker gets its share up front rather than one at a time
+    #   (queuing makes a worker wait a scheduler round trip between tasks, long on a loaded machine);
+    # - no MALLOC_TRIM_THRESHOLD_ (Dask's default 64 KiB): setting it turns off glibc's adaptive mmap
+    #   threshold, so every frame-sized buffer would be a fresh mmap, page-faulted in and zeroed (3x the CPU
+    #   time per frame of the same task run serially)
+    # - no statistical profiler thread taking the GIL every 10 ms from the thread that runs the chain
+    with dask.config.set({"distributed.scheduler.worker-saturation": float("inf"),
+                          "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                          "distributed.worker.profile.enabled": False}):
+        return LocalCluster(**opts)
 
 
 def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None, client=None, progress=True,
@@ -463,7 +478,10 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
     tasks = list(tasks)
     by_part = {t.partition: t for t in tasks}
     result = ArchiveResult(existing=int(existing), failed=dict(failed or {}))
+    # one task per profile and settings: each process builds those chains (FFTW plans) before the clock starts
+    profiles = list({(t.profile_text, t.device, t.settings_json): t for t in tasks}.values())
     if engine == "serial":
+        prepare_worker(profiles)
         t0 = time.perf_counter()
         with _progress(len(tasks), not progress) as bar:
             for t in tasks:
@@ -492,15 +510,20 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
             else:
                 own_cluster = local_cluster(workers)
                 own_client = client = Client(own_cluster)
+        client.run(prepare_worker, profiles)
         t0 = time.perf_counter()
         run = uuid.uuid4().hex[:8]
         futures = client.map(fn, tasks, out_dir=out, key=[f"fmcw-archive-{run}-{t.partition}" for t in tasks],
                              pure=False)
         keyed = dict(zip((f.key for f in futures), tasks))
         with _progress(len(tasks), not progress) as bar:
-            for fut in as_completed(futures):
+            # results fetched as each task completes, concurrently (not one blocking round trip after another)
+            for fut, r in as_completed(futures, with_results=True, raise_errors=False):
                 try:
-                    r = fut.result()
+                    if isinstance(r, BaseException):  # cancelled
+                        raise r
+                    if fut.status == "error":  # (type, exception, traceback)
+                        raise r[1].with_traceback(r[2])
                 except KilledWorker as exc:
                     t = keyed[fut.key]
                     r = {"partition": t.partition, "capture_id": t.capture_id, "n_frames": t.n_frames,
