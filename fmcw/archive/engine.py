@@ -479,7 +479,9 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
     by_part = {t.partition: t for t in tasks}
     result = ArchiveResult(existing=int(existing), failed=dict(failed or {}))
     # one task per profile and settings: each process builds those chains (FFTW plans) before the clock starts
-    profiles = list({(t.profile_text, t.device, t.settings_json): t for t in tasks}.values())
+    # (only for the chain's own tasks: another task_fn, such as archive compress, builds no chain)
+    profiles = (list({(t.profile_text, t.device, t.settings_json): t for t in tasks}.values())
+                if task_fn is None else [])
     if engine == "serial":
         prepare_worker(profiles)
         t0 = time.perf_counter()

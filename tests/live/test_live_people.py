@@ -69,7 +69,7 @@ def test_a_simulated_crowd_of_two_gives_two_skeletons_that_pose_predict_tracks_a
     out = []
     s = LiveSession(src, model, build_backend("eager", model.net, model.encoder.input_shape), on_output=out.append,
                     queue_frames=64, tracker=tracker, recorder=Recorder(tmp_path / "rec", src))
-    s.chains["R-2"] = _KeptChain(s.chains["R-2"], "__call__")
+    s.loops["R-2"].chain = s.chains["R-2"] = _KeptChain(s.chains["R-2"], "__call__")  # what the frame loop runs
     s.start()
     s.run(120.0)
     s.stop()
