@@ -149,10 +149,10 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
         max_points=None, interpolate=True, power_floor=POWER_FLOOR) -> ChainSettings:
     """The :class:`ChainSettings` of ``cfg`` with these options: what :class:`Chain` and
     :class:`fmcw.reference.ReferenceChain` both run (one resolution, two implementations)."""
-    n_loops, n_tx, n_rx, n_samples = cfg.n_loops, cfg.n_tx, cfg.n_rx, cfg.n_samples
-    proc = cfg.processing  # the processing commands, typed once by the profile (never re-read here)
+    timing, adc, proc = cfg.timing, cfg.adc, cfg.processing  # the profile's typed parts (no command re-read)
+    n_loops, n_tx, n_rx, n_samples = timing.n_loops, timing.n_tx, adc.n_rx, adc.n_samples
     nv = n_tx * n_rx
-    complex_adc = bool(cfg.complex_adc)
+    complex_adc = adc.complex_adc
     n_rfft = cfg.range_fft_size if n_range_fft is None else int(n_range_fft)
     if n_rfft < n_samples:
         raise ParameterError(f"n_range_fft = {n_rfft} is outside the allowed range [{n_samples}, inf] (n_samples)")
@@ -454,7 +454,7 @@ class Chain:
             return self._frame(x, int(frame), float(timestamp_s))
         lead = x.shape[: x.ndim - nd]
         flat = x.reshape((-1,) + base)
-        period = self.cfg.frame_period_s
+        period = self.cfg.timing.frame_period_s
         out = [self._frame(flat[i], int(frame) + i, float(timestamp_s) + i * period) for i in range(flat.shape[0])]
         if len(lead) == 1:
             return out
@@ -693,7 +693,7 @@ class FrameLoop:
     def __init__(self, chain, *, frame_period_s=None):
         self.chain = chain
         if frame_period_s is None:  # reading only, without a period: the timestamps are not known (NaN)
-            frame_period_s = chain.cfg.frame_period_s if chain is not None else math.nan
+            frame_period_s = chain.cfg.timing.frame_period_s if chain is not None else math.nan
         self.frame_period_s = float(frame_period_s)
         self.n_frames = 0
         self.damaged = 0

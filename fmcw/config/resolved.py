@@ -37,6 +37,8 @@ __all__ = [
     "CalibDcRangeSig",
     "AoaFov",
     "Processing",
+    "Timing",
+    "Adc",
 ]
 
 _TIME_TOL_S = 1e-9  # TI timing fields have a 10 ns LSB
@@ -237,6 +239,41 @@ class AoaFov:
     max_azimuth_deg: float
     min_elevation_deg: float
     max_elevation_deg: float
+
+
+@dataclass(frozen=True)
+class Timing:
+    """The frame's timing as one typed part (``cfg.timing``): loops, TDM slots and their order, chirp and frame
+    periods, the chirp's own times (SI units). A profile whose frame has no single timing (an advanced frame)
+    raises its :class:`~fmcw.errors.ConfigError` when ``cfg.timing`` is read; ``cfg.subframe(k).timing`` has it."""
+
+    n_loops: int
+    n_tx: int
+    tx_order: tuple
+    chirps_per_frame: int
+    n_frames: int
+    chirp_period_s: float
+    frame_period_s: float
+    idle_time_s: float
+    adc_start_time_s: float
+    ramp_end_time_s: float
+    tx_start_time_s: float
+
+
+@dataclass(frozen=True)
+class Adc:
+    """The ADC data as one typed part (``cfg.adc``): samples and rate, receivers, complex or real, bits, I/Q
+    swap and bytes per sample (what a frame takes is ``cfg.frame_bytes``: it also depends on the frame). An
+    advanced frame has it per subframe (``cfg.subframe(k).adc``)."""
+
+    n_samples: int
+    sample_rate_hz: float
+    n_rx: int
+    rx_channels: tuple
+    complex_adc: bool
+    adc_bits: int
+    iq_swap: bool
+    bytes_per_sample: int
 
 
 @dataclass(frozen=True)
@@ -1041,6 +1078,22 @@ class Resolver:
     def cfar_fov_velocity_mps(self) -> tuple | None:
         """(min, max) radial velocity of detections kept, m/s (cfarFovCfg procDirection 1)."""
         return self._fov(1)
+
+    @_derived
+    def timing(self) -> Timing:
+        """The frame's timing as one frozen part (:class:`Timing`)."""
+        return Timing(n_loops=self.n_loops, n_tx=self.n_tx, tx_order=tuple(self.tx_order),
+                      chirps_per_frame=self.chirps_per_frame, n_frames=self.n_frames,
+                      chirp_period_s=self.chirp_period_s, frame_period_s=self.frame_period_s,
+                      idle_time_s=self.idle_time_s, adc_start_time_s=self.adc_start_time_s,
+                      ramp_end_time_s=self.ramp_end_time_s, tx_start_time_s=self.tx_start_time_s)
+
+    @_derived
+    def adc(self) -> Adc:
+        """The ADC data as one frozen part (:class:`Adc`)."""
+        return Adc(n_samples=self.n_samples, sample_rate_hz=self.sample_rate_hz, n_rx=self.n_rx,
+                   rx_channels=tuple(self.rx_channels), complex_adc=bool(self.complex_adc), adc_bits=self.adc_bits,
+                   iq_swap=bool(self.iq_swap), bytes_per_sample=self.bytes_per_sample)
 
     @_derived
     def processing(self) -> Processing:
