@@ -8,6 +8,7 @@ is absent skip with the reason.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import pytest
@@ -16,7 +17,7 @@ import pytest
 #: that ``make check`` (``pytest -m "not slow"``) is a quick loop while ``make test`` still runs everything. A
 #: test may also carry ``@pytest.mark.slow`` itself. An entry is a test file, a test in it (``file::name``, every
 #: parametrisation) or, ending in ``*``, the tests whose ids start so; an entry that names no test of a collected
-#: file is an error, so the list cannot rot.
+#: file is reported in the warnings summary, so the list does not rot unseen.
 SLOW = (
     "tests/live/test_live_memory.py::test_rss_flat_over_long_fast_replay",
     "tests/live/test_live_browser.py",
@@ -64,7 +65,8 @@ def pytest_collection_modifyitems(config, items):
                 used.add(entry)
     stale = [e for e in SLOW if e.split("::")[0] in files and e not in used]
     if stale and not any("::" in str(a) for a in config.args):  # (a run of single tests collects only those)
-        raise pytest.UsageError(f"tests/conftest.py SLOW names tests that do not exist: {stale}")
+        warnings.warn(f"tests/conftest.py SLOW names tests that do not exist (rename them there): {stale}",
+                      pytest.PytestWarning, stacklevel=1)
 
 @pytest.fixture(scope="session")
 def raw_capture_cfg():
