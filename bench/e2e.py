@@ -90,7 +90,11 @@ def _model(path, window=None):
 
     enc = ImageEncoder(bounds={"depth_m": (0.0, 6.0), "lateral_m": (-3.0, 3.0), "elevation_m": (-1.0, 3.0),
                                "power_xy_db": (0.0, 80.0), "power_xz_db": (0.0, 80.0)})
-    net = MmPoseNet() if window is None else TemporalNet(TemporalConfig(window=int(window)))
+    import torch
+
+    with torch.random.fork_rng():  # the same weights every run, so the backend chosen within tolerance does not vary
+        torch.manual_seed(0)
+        net = MmPoseNet() if window is None else TemporalNet(TemporalConfig(window=int(window)))
     # as if trained on the simulated pose dataset: clouds without peak grouping, the default power field
     summary = {"peak_grouping": False, "power_field": DEFAULT_POWER_FIELD}
     return PoseModel(net.eval(), enc, np.zeros((25, 3), np.float32), info={"two_radar": True, "provenance": summary})
