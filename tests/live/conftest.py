@@ -1,5 +1,8 @@
 """Shared fixtures of the live tests: tiny untrained two-radar mm-Pose and temporal checkpoints, a small profile."""
 
+import shutil
+import tempfile
+
 import numpy as np
 import pytest
 
@@ -62,3 +65,43 @@ def small_cfg():
     from fmcw.config import RadarConfig
 
     return RadarConfig.default().replace(n_loops=32, n_samples=64)
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMEDRIVER = shutil.which("chromedriver")
+
+
+@pytest.fixture
+def open_page():
+    """``open_page(url) -> selenium driver``: headless Chromium at ``url`` (a profile of its own, no network
+    services); every driver opened is quit and its profile removed when the test ends. Skips without
+    Chromium and its driver (the OS packages) or selenium."""
+    if CHROMIUM is None or CHROMEDRIVER is None:
+        pytest.skip("headless Chromium is not installed (apt-get install chromium chromium-driver)")
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install .[live])")
+    from selenium.webdriver.chrome.service import Service
+
+    opened = []
+
+    def _open(url):
+        profile = tempfile.mkdtemp(prefix="live-chromium-")
+        opened.append((None, profile))
+        opts = webdriver.ChromeOptions()
+        opts.binary_location = CHROMIUM
+        for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                     "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                     f"--user-data-dir={profile}", "--window-size=1400,900"):
+            opts.add_argument(flag)
+        driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+        opened[-1] = (driver, profile)
+        driver.set_page_load_timeout(30)
+        driver.get(url)
+        return driver
+
+    try:
+        yield _open
+    finally:
+        for driver, profile in opened:
+            if driver is not None:
+                driver.quit()
+            shutil.rmtree(profile, ignore_errors=True)

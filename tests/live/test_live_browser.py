@@ -6,18 +6,9 @@ point colours and the skeleton's colour.
 """
 
 import io
-import shutil
-import tempfile
 import time
 
 import numpy as np
-import pytest
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-DRIVER = shutil.which("chromedriver")
-
-pytestmark = pytest.mark.skipif(CHROMIUM is None or DRIVER is None,
-                                reason="headless Chromium is not installed (apt-get install chromium chromium-driver)")
 
 
 def _colour_count(img, rgb, tol=40):
@@ -25,10 +16,8 @@ def _colour_count(img, rgb, tol=40):
     return int((d <= tol).sum())
 
 
-def test_page_draws_points_and_skeleton(small_cfg, tiny_model_path):
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install .[live])")
+def test_page_draws_points_and_skeleton(small_cfg, tiny_model_path, open_page):
     from matplotlib.image import imread
-    from selenium.webdriver.chrome.service import Service
 
     from live.cli import _message, page_setup
     from live.inference import build_backend
@@ -42,19 +31,9 @@ def test_page_draws_points_and_skeleton(small_cfg, tiny_model_path):
     session = LiveSession(src, model, build_backend("eager", model.net, model.encoder.input_shape))
     server = LiveServer("127.0.0.1", 0, setup=page_setup(src), metrics=session.metrics).start()
     session.on_output = lambda sk: server.publish(_message(session, sk, True))
-    profile = tempfile.mkdtemp(prefix="live-chromium-")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 f"--user-data-dir={profile}", "--window-size=1400,900"):
-        opts.add_argument(flag)
-    driver = None
     try:
         session.start()
-        driver = webdriver.Chrome(service=Service(DRIVER), options=opts)
-        driver.set_page_load_timeout(30)
-        driver.get(server.url)
+        driver = open_page(server.url)
         t_end = time.monotonic() + 60
         while time.monotonic() < t_end and (driver.execute_script("return window.liveFrames") or 0) < 5:
             time.sleep(0.2)
@@ -67,8 +46,5 @@ def test_page_draws_points_and_skeleton(small_cfg, tiny_model_path):
         assert _colour_count(img, (51, 153, 255)) + _colour_count(img, (255, 153, 0)) > 20, "no points drawn"
         assert server.sent >= 5
     finally:
-        if driver is not None:
-            driver.quit()
         session.stop()
         server.stop()
-        shutil.rmtree(profile, ignore_errors=True)

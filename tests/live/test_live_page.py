@@ -3,19 +3,10 @@ on coloured pixels: grid numbers, range-Doppler axes and colour scale, R-1/R-2 l
 the simulator's true skeleton, and a "waiting for frames" note before the first frame."""
 
 import io
-import shutil
-import tempfile
 import time
 
 import numpy as np
 import pytest
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-DRIVER = shutil.which("chromedriver")
-
-pytestmark = pytest.mark.skipif(CHROMIUM is None or DRIVER is None,
-                                reason="headless Chromium is not installed (apt-get install chromium chromium-driver)")
-
 
 def _texts(driver, canvas):
     return driver.execute_script(f"return window.liveText[{canvas!r}] || []")
@@ -37,10 +28,7 @@ def _numbers(items):
 
 
 @pytest.fixture
-def page(small_cfg, tiny_model_path):
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install .[live])")
-    from selenium.webdriver.chrome.service import Service
-
+def page(small_cfg, tiny_model_path, open_page):
     from live.cli import _message, page_setup
     from live.inference import build_backend
     from live.pipeline import LiveSession
@@ -53,25 +41,11 @@ def page(small_cfg, tiny_model_path):
     session = LiveSession(src, model, build_backend("eager", model.net, model.encoder.input_shape))
     server = LiveServer("127.0.0.1", 0, setup=page_setup(src), metrics=session.metrics).start()
     session.on_output = lambda sk: server.publish(_message(session, sk, True))
-    profile = tempfile.mkdtemp(prefix="live-chromium-")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 f"--user-data-dir={profile}", "--window-size=1400,900"):
-        opts.add_argument(flag)
-    driver = None
     try:
-        driver = webdriver.Chrome(service=Service(DRIVER), options=opts)
-        driver.set_page_load_timeout(30)
-        driver.get(server.url)
-        yield driver, session, src
+        yield open_page(server.url), session, src
     finally:
-        if driver is not None:
-            driver.quit()
         session.stop()
         server.stop()
-        shutil.rmtree(profile, ignore_errors=True)
 
 
 def _wait(driver, script, timeout_s=60):

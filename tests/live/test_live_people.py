@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 import time
 
 import numpy as np
@@ -131,17 +129,8 @@ def test_live_tracks_refuses_a_temporal_model_with_one_line(temporal_path, capsy
     assert code == 2 and len(err) == 1 and "temporal model" in err[0]
 
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-DRIVER = shutil.which("chromedriver")
-
-
 @pytest.mark.timeout(300)
-@pytest.mark.skipif(CHROMIUM is None or DRIVER is None,
-                    reason="headless Chromium is not installed (apt-get install chromium chromium-driver)")
-def test_the_page_draws_each_persons_skeleton_in_its_tracks_colour(tiny_model_path):
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install .[live])")
-    from selenium.webdriver.chrome.service import Service
-
+def test_the_page_draws_each_persons_skeleton_in_its_tracks_colour(tiny_model_path, open_page):
     from fmcw.config import RadarConfig
     from live.cli import _message, page_setup
     from live.web import LiveServer
@@ -157,18 +146,8 @@ def test_the_page_draws_each_persons_skeleton_in_its_tracks_colour(tiny_model_pa
                           tracker=tracker)
     server = LiveServer("127.0.0.1", 0, setup=page_setup(src), metrics=session.metrics).start()
     session.on_output = lambda sk: server.publish(_message(session, sk, False))
-    profile = tempfile.mkdtemp(prefix="live-chromium-")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 f"--user-data-dir={profile}", "--window-size=1400,900"):
-        opts.add_argument(flag)
-    driver = None
     try:
-        driver = webdriver.Chrome(service=Service(DRIVER), options=opts)
-        driver.set_page_load_timeout(30)
-        driver.get(server.url)
+        driver = open_page(server.url)
         t_end = time.monotonic() + 30
         while time.monotonic() < t_end and not driver.execute_script("return typeof setup !== 'undefined' && "
                                                                      "setup.radars.length > 0"):
@@ -186,11 +165,8 @@ def test_the_page_draws_each_persons_skeleton_in_its_tracks_colour(tiny_model_pa
             return {msg, id, px, colours: msg.people.map((p) => trackColour(p[0]))};
         """)
     finally:
-        if driver is not None:
-            driver.quit()
         session.stop()
         server.stop()
-        shutil.rmtree(profile, ignore_errors=True)
     msg = snap["msg"]
     assert "joints" not in msg and len(msg["people"]) == 2 and len({p[0] for p in msg["people"]}) == 2
     assert len(set(snap["colours"])) == 2  # two tracks, two colours
