@@ -117,6 +117,16 @@ class PoseModel:
         self.check_radars(dataset.two_radar)
         return self.encoder.encode(dataset)
 
+    @property
+    def device(self) -> torch.device:
+        """Where the network is (:meth:`to` moves it); inputs go there and predictions come back to the CPU."""
+        return self.net.target_mean.device
+
+    def to(self, device) -> "PoseModel":
+        """Run the network on ``device`` (``"cpu"``, ``"cuda"``; see :func:`pose.device.resolve_device`); returns self."""
+        self.net.to(device)
+        return self
+
     @torch.no_grad()
     def predict_inputs(self, inputs: np.ndarray, batch_size: int = 512, windows=None) -> np.ndarray:
         """Joints in metres, float32 ``(n, 25, 3)``, from encoded inputs.
@@ -130,7 +140,8 @@ class PoseModel:
         out = []
         if not isinstance(self.net, TemporalNet):
             for s in range(0, inputs.shape[0], batch_size):
-                out.append(self.net(torch.from_numpy(np.ascontiguousarray(inputs[s : s + batch_size]))).numpy())
+                x = torch.from_numpy(np.ascontiguousarray(inputs[s : s + batch_size])).to(self.device)
+                out.append(self.net(x).cpu().numpy())
         else:
             from .data.windows import window_indices_from_times
 
@@ -159,8 +170,8 @@ class PoseModel:
         if w.ndim != 2 or w.shape[1] != self.window or (w.size and (w.min() < 0 or w.max() >= n)):
             raise PoseError(f"windows have shape {w.shape}; expected (m, {self.window}) indices into the {n} inputs")
         self.net.eval()
-        x = torch.from_numpy(np.ascontiguousarray(inputs, dtype=np.float32))
-        out = [self.net.forward_windows(x, torch.from_numpy(w[s : s + batch_size])).numpy()
+        x = torch.from_numpy(np.ascontiguousarray(inputs, dtype=np.float32)).to(self.device)
+        out = [self.net.forward_windows(x, torch.from_numpy(w[s : s + batch_size]).to(self.device)).cpu().numpy()
                for s in range(0, w.shape[0], batch_size)]
         if not out:
             return np.zeros((0, N_JOINTS, 3), np.float32)

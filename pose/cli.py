@@ -26,6 +26,11 @@ _PAPER = {"model": "mmpose", "order": "depth", "third": "power", "target_scaling
 _ORDERS = ("depth", "power", "grid")
 _THIRDS = ("power", "constant", "density", "cross")
 _SPLIT_CHOICES = ("time", "subject", "sequence")
+_TRAIN_EXAMPLE = """example:
+  fmcw pose train --data mmpose-nlp --parts fit -o nlp.pt
+  fmcw pose evaluate nlp.pt --data mmpose-nlp --parts holdout --align centroid
+  fmcw pose train --data mmpose-nlp --parts fit --model temporal --window 10 --max-minutes 45 -o nlp_t.pt
+"""
 
 
 def _add_data_args(p):
@@ -65,12 +70,49 @@ def _add_split_args(p):
     p.add_argument("--val-subjects", default=None, help="subject split: held-out subjects (default the last)")
 
 
-def _add_run_args(p):
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+def _add_compute_args(p):
+    """``--seed``, ``--threads``, ``--device`` (``p``: a parser or an argument group)."""
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the initial weights, batch order, augmentation and the validation draw "
+                        "(default 0; the same seed, data and options give the same model on the same machine)")
+    _add_device_args(p)
+
+
+def _add_device_args(p):
+    from .device import DEVICES, available_cores
+
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help=f"torch CPU threads (default: every core this process may use, {available_cores()} here)")
+    p.add_argument("--device", default="auto", choices=DEVICES,
+                   help="where torch runs: auto (a CUDA GPU when torch sees one, else the CPU; default), cpu, cuda")
+
+
+def _add_output_args(p):
     p.add_argument("-o", "--output", required=True, help="model file to write (.pt)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary")
-    p.add_argument("--quiet", action="store_true", help="no per-epoch log")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout instead of the text line")
+    p.add_argument("--quiet", action="store_true", help="no per-epoch log and no progress bar")
+
+
+def _threads(args) -> int:
+    """``--threads``, or every available core when it is not given (a bad count exits 2)."""
+    from .device import available_cores
+    from .errors import ParameterError
+
+    if args.threads is None:
+        return available_cores()
+    if args.threads < 1:
+        raise ParameterError(f"--threads {args.threads} must be >= 1")
+    return int(args.threads)
+
+
+def _model_on_device(args, model):
+    """``model`` moved to ``--device`` with torch set to ``--threads`` threads."""
+    import torch
+
+    from .device import resolve_device
+
+    torch.set_num_threads(_threads(args))
+    return model.to(resolve_device(args.device))
 
 
 def _train_val(args, ds):
@@ -119,44 +161,53 @@ def register(sub) -> None:
     psub = parser.add_subparsers(dest="pose_command", metavar="ACTION")
     psub.required = True
 
-    p = psub.add_parser("train", help="train a model on a dataset")
-    _add_data_args(p)
-    _add_split_args(p)
-    p.add_argument("--model", default=None, choices=_MODELS,
+    import argparse
+
+    p = psub.add_parser("train", help="train a model on a dataset", formatter_class=argparse.RawDescriptionHelpFormatter,
+                        description="Train a pose model on a dataset; validation frames held out of it choose the "
+                                    "kept epoch and stop training early.",
+                        epilog=_TRAIN_EXAMPLE)
+    data, model, training, output = (p.add_argument_group(t) for t in ("data", "model", "training", "output"))
+    _add_data_args(data)
+    _add_split_args(data)
+    model.add_argument("--model", default=None, choices=_MODELS,
                    help="network (default mmpose); temporal: causal multi-frame model over --window frames")
-    p.add_argument("--window", type=int, default=None,
+    model.add_argument("--window", type=int, default=None,
                    help="temporal model: frames per window, the newest and the ones before it (default 10)")
-    p.add_argument("--pool", type=int, default=None,
+    model.add_argument("--pool", type=int, default=None,
                    help="temporal model: max pooling of the branches' feature maps before the frame layer "
                         "(1: none; default 2)")
-    p.add_argument("--newest-features", type=int, default=None, metavar="N",
+    model.add_argument("--newest-features", type=int, default=None, metavar="N",
                    help="temporal model: the newest frame's own dense path of N units to the head, around the "
                         "frame and temporal layers (0: none; default 0)")
-    p.add_argument("--chunk-frames", type=int, default=None, metavar="N",
+    model.add_argument("--chunk-frames", type=int, default=None, metavar="N",
                    help="temporal model: each training batch is made of runs of N consecutive frames, so a "
                         "frame's features serve every window that holds it (smaller: more varied batches, "
                         "slower epochs; default 4)")
-    p.add_argument("--temporal", default=None, choices=("conv", "gru"),
+    model.add_argument("--temporal", default=None, choices=("conv", "gru"),
                    help="temporal model: window-wide causal temporal convolution or a GRU (default conv)")
-    p.add_argument("--preset", default=None, choices=_PRESETS,
+    model.add_argument("--preset", default=None, choices=_PRESETS,
                    help="paper: the mm-Pose paper's network and input (mmpose, depth order, power channel, "
                         "targets scaled to [0, 1] per axis, Adam 1e-3 on MSE, batch 64, 30 epochs, no early "
                         "stopping); --epochs may still be given, conflicting options are refused")
-    p.add_argument("--order", default=None, choices=_ORDERS,
+    model.add_argument("--order", default=None, choices=_ORDERS,
                    help="mm-Pose point order in the image (default grid: best on MARS, see pose/RESULTS.md)")
-    p.add_argument("--third", default=None, choices=_THIRDS,
+    model.add_argument("--third", default=None, choices=_THIRDS,
                    help="mm-Pose image third channel: power (paper), constant, density (points per cell) or "
                         "cross (the other plane's coordinate); for data without power (default power)")
-    p.add_argument("--epochs", type=int, default=None, help="most epochs (default 30)")
-    p.add_argument("--augment-shift-m", type=float, default=0.0,
+    training.add_argument("--epochs", type=int, default=None, help="most epochs (default 30)")
+    training.add_argument("--augment-shift-m", type=float, default=0.0,
                    help="translation augmentation: move each training frame by up to this many metres in x and "
                         "y, anew every epoch (default 0: off)")
-    p.add_argument("--batch-size", type=int, default=None, help="default 64")
-    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3)")
-    p.add_argument("--weight-decay", type=float, default=None, help="Adam L2 penalty (default 0)")
-    p.add_argument("--patience", type=int, default=None, help="early stopping patience in epochs (default 6)")
-    p.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget")
-    _add_run_args(p)
+    training.add_argument("--batch-size", type=int, default=None, help="training frames per batch (default 64)")
+    training.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3)")
+    training.add_argument("--weight-decay", type=float, default=None, help="Adam L2 penalty (default 0)")
+    training.add_argument("--patience", type=int, default=None, help="early stopping patience in epochs (default 6)")
+    training.add_argument("--max-minutes", type=float, default=None, metavar="MIN",
+                          help="wall-clock budget in minutes, checked between batches; a part of an epoch is "
+                               "discarded, so `--epochs` = the epochs it ran gives the same model (default: none)")
+    _add_compute_args(training)
+    _add_output_args(output)
     p.set_defaults(func=_train)
 
     p = psub.add_parser("evaluate", help="score a model on a dataset (MAE per axis and joint, baseline)")
@@ -169,6 +220,7 @@ def register(sub) -> None:
     p.add_argument("--figures", default=None, help="folder for PNG figures")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--per-joint", action="store_true", help="also print the per-joint table")
+    _add_device_args(p)
     p.set_defaults(func=_evaluate)
 
     p = psub.add_parser("compress", help="low-rank mm-Pose or temporal model for faster CPU inference (calibrated, optionally "
@@ -183,7 +235,8 @@ def register(sub) -> None:
     p.add_argument("--epochs", type=int, default=0, help="fine-tuning epochs after compression (default 0)")
     p.add_argument("--lr", type=float, default=1e-4, help="fine-tuning Adam learning rate (default 1e-4)")
     _add_split_args(p)
-    _add_run_args(p)
+    _add_compute_args(p)
+    _add_output_args(p)
     p.set_defaults(func=_compress)
 
     p = psub.add_parser("predict", help="skeletons from point clouds (NPZ from fmcw process / save_npz)")
@@ -207,6 +260,7 @@ def register(sub) -> None:
     from fmcw.cli.options import add_limit_options
 
     add_limit_options(p, ("max_points", "max_frames", "max_array_bytes", "max_model_parameters"))
+    _add_device_args(p)
     p.set_defaults(func=_predict)
 
 
@@ -244,11 +298,10 @@ def _train_settings(args) -> dict:
 
 
 def _train(args) -> int:
-    import numpy as np
-
     from fmcw.atomicio import check_output_path
 
     from .checkpoint import save_checkpoint
+    from .device import resolve_device
     from .train import TrainConfig, train_model
 
     check_output_path(args.output, what="-o")  # before training, not after
@@ -256,51 +309,73 @@ def _train(args) -> int:
     args.model = settings["model"]
     ds = _load(args)
     how, train, val = _train_val(args, ds)
-    cfg = TrainConfig(**settings, seed=args.seed, threads=args.threads, max_minutes=args.max_minutes,
-                      progress=not args.quiet, augment_shift_m=args.augment_shift_m)
+    cfg = TrainConfig(**settings, seed=args.seed, threads=_threads(args), device=resolve_device(args.device),
+                      max_minutes=args.max_minutes, progress=not args.quiet, augment_shift_m=args.augment_shift_m)
     log = None if (args.quiet or args.json) else (lambda line: print(line, file=sys.stderr, flush=True))
     if log:
-        log(f"{ds.name}: {len(train)} training frames, {len(val)} validation frames ({how} split)")
+        log(f"{ds.name}: {len(train)} training frames, {len(val)} validation frames ({how} split); "
+            f"{cfg.model} on {cfg.device}, {cfg.threads} thread(s), at most {cfg.epochs} epochs"
+            + (f" or {cfg.max_minutes:g} min" if cfg.max_minutes is not None else ""))
     model = train_model(train, val, cfg, log=log)
     model.info["data"] = {"spec": str(args.data), "subjects": int_list(args.subjects),
                           "parts": str_list(args.parts), "variant": args.variant, "split": how,
                           "drop_clipped": bool(args.drop_clipped)}
     model.info["preset"] = args.preset
     save_checkpoint(args.output, model)
-    h = model.history
-    result = {
-        "output": args.output, "model": args.model, "n_train": len(train), "n_val": len(val),
-        "epochs_run": model.info.get("epochs_run"), "best_epoch": model.info.get("best_epoch"),
-        "best_val_mae_cm": float(np.nanmin(h["val_mae_cm"])) if h.get("val_mae_cm") else None,
-        "train_s": model.info.get("train_s"),
-    }
+    result = _train_summary(args.output, model, len(train), len(val))
     if args.json:
         print(json.dumps(result, indent=2))
     else:
+        mae = result["best_val_mae_cm"]
         print(f"wrote {args.output}: {args.model}, {result['epochs_run']} epochs (best {result['best_epoch']}), "
-              f"best validation MAE {result['best_val_mae_cm']} cm, {result['train_s']:.0f} s")
+              f"validation MAE of the kept epoch {'n/a' if mae is None else f'{mae:.2f}'} cm, "
+              f"{result['train_s']:.0f} s" + ("; stopped on the time budget" if result["stopped_on_budget"] else ""))
     return 0
 
 
-def _format_eval(s: dict, per_joint: bool) -> str:
-    def axes(d):
-        return "  ".join(f"{a} {d[a]:6.2f}" for a in ("x", "y", "z"))
+def _train_summary(output, model, n_train: int, n_val: int) -> dict:
+    """What ``pose train`` reports: the kept epoch (1-based) and its validation MAE, from the model's own record."""
+    import math
 
-    lines = [
-        f"{s['model']} on {s['data']}: {s['n_frames']} frames (align {s['align']})",
-        "MAE (cm)           x lateral  y depth  z up    mean   MPJPE",
-        f"  model, 25 joints   {axes(s['mae_cm'])}  {s['mae_cm_mean']:6.2f}  {s['mpjpe_cm']:6.2f}",
-        f"  model, 17 joints   {axes(s['mae_cm_17'])}  {s['mae_cm_17_mean']:6.2f}  {s['mpjpe_cm_17']:6.2f}",
-        f"  model, 19 (MARS)   {axes(s['mae_cm_19'])}  {s['mae_cm_19_mean']:6.2f}",
-        f"  baseline, 25       {axes(s['baseline_mae_cm'])}  {s['baseline_mae_cm_mean']:6.2f}  {s['baseline_mpjpe_cm']:6.2f}",
-        f"  baseline, 17       {axes(s['baseline_mae_cm_17'])}  {s['baseline_mae_cm_17_mean']:6.2f}  "
-        f"{s['baseline_mpjpe_cm_17']:6.2f}",
-        f"beats the mean-pose baseline in every axis (17 joints): {s['beats_baseline_every_axis_17']}",
-    ]
+    info = model.info
+    mae = info.get("best_val_mae_cm")
+    return {"output": str(output), "model": model.kind, "n_train": n_train, "n_val": n_val,
+            "epochs_run": info.get("epochs_run"), "best_epoch": info.get("best_epoch"),
+            "best_val_mae_cm": None if mae is None or not math.isfinite(mae) else round(float(mae), 3),
+            "stopped_early": bool(info.get("stopped_early")), "stopped_on_budget": bool(info.get("stopped_on_budget")),
+            "train_s": info.get("train_s")}
+
+
+def _format_eval(s: dict, per_joint: bool) -> str:
+    """The short table of ``pose evaluate``: per axis, mean, MPJPE and PCK of the model and the mean pose."""
+    def row(label, mae, mean, mpjpe, pck):
+        cells = "".join(f"{mae[a]:8.2f}" for a in ("x", "y", "z"))
+        pck_cells = "" if pck is None else f"{pck['5']:7.1f}%{pck['10']:7.1f}%"
+        return f"  {label:24s}{cells}{mean:8.2f}{mpjpe:8.2f}{pck_cells}"
+
+    lines = [f"{s['model']} on {s['data']}: {s['n_frames']} frames, align {s['align']}",
+             f"  {'MAE, cm':24s}{'x lat.':>8s}{'y depth':>8s}{'z up':>8s}{'mean':>8s}{'MPJPE':>8s}"
+             f"{'PCK@5cm':>8s}{'PCK@10cm':>9s}"]
+    for n, suffix in (("17", "_17"), ("25", "")):
+        lines.append(row(f"model, {n} joints", s[f"mae_cm{suffix}"], s[f"mae_cm{suffix}_mean"],
+                         s[f"mpjpe_cm{suffix}"], s.get(f"pck_cm{suffix}")))
+        lines.append(row(f"mean pose, {n}", s[f"baseline_mae_cm{suffix}"], s[f"baseline_mae_cm{suffix}_mean"],
+                         s[f"baseline_mpjpe_cm{suffix}"], s.get(f"baseline_pck_cm{suffix}")))
+    lines.append(f"beats the mean pose in every axis (17 joints): {'yes' if s['beats_baseline_every_axis_17'] else 'no'}")
+    grid = s.get("grid")
+    if grid:
+        g = grid["model"]
+        lines.append(f"on the {100 * g['step_m']:g} cm joint grid, 17 joints (snapped: each predicted joint "
+                     "moved to the nearest grid point):")
+        for kind in ("raw", "snapped"):
+            for al in ("none", "centroid"):
+                m = g[kind][al]
+                lines.append(row(f"{kind}, align {al}", m["mae_cm"], m["mae_cm_mean"], m["mpjpe_cm"], m["pck_cm"]))
     clipped = sum(int(v) for v in s.get("encoder_clipped", {}).values())
-    lines.append(f"encoder: {s.get('encoder_points', 0)} point values in, {clipped} clipped to the training bounds")
+    if clipped:
+        lines.append(f"encoder: {clipped} of {s.get('encoder_points', 0)} point values clipped to the training bounds")
     if per_joint:
-        lines.append("joint             x      y      z   euclid  baseline")
+        lines.append("joint             x      y      z   euclid  mean pose")
         for name, j in s["per_joint"].items():
             lines.append(f"  {name:14s} {j['mae_cm']['x']:6.2f} {j['mae_cm']['y']:6.2f} {j['mae_cm']['z']:6.2f} "
                          f"{j['euclid_cm']:7.2f} {j['baseline_euclid_cm']:7.2f}")
@@ -311,7 +386,7 @@ def _evaluate(args) -> int:
     from .checkpoint import load_checkpoint
     from .evaluate import evaluate_model
 
-    model = load_checkpoint(args.model)
+    model = _model_on_device(args, load_checkpoint(args.model))
     ds = _load(args)
     summary, arrays = evaluate_model(model, ds, align_name=args.align)
     if args.figures:
@@ -320,7 +395,9 @@ def _evaluate(args) -> int:
         paths = write_figures(args.figures, summary, arrays, model.history)
         summary["figures"] = [str(p) for p in paths]
     if args.json:
-        print(json.dumps(summary, indent=2))
+        from .evaluate import rounded
+
+        print(json.dumps(rounded(summary, 3), indent=1))  # cm to 0.01 mm
     else:
         print(_format_eval(summary, args.per_joint))
         if args.figures:
@@ -341,7 +418,7 @@ def _compress(args) -> int:
     result = compress_checkpoint(model, train, val, output=args.output, source=args.model,
                                  conv_ranks=int_list(args.conv_ranks, "--conv-ranks") or (),
                                  dense_rank=args.dense_rank, calibration_frames=args.calibration_frames,
-                                 epochs=args.epochs, lr=args.lr, seed=args.seed, threads=args.threads, log=log,
+                                 epochs=args.epochs, lr=args.lr, seed=args.seed, threads=_threads(args), log=log,
                                  progress=not args.quiet)
     if args.json:
         print(json.dumps(result, indent=2))
@@ -368,7 +445,7 @@ def _predict(args) -> int:
     check_output_path(args.output, what="-o")  # before the work, not after
     if args.figure:
         check_output_path(args.figure, what="--figure")
-    model = load_checkpoint(args.model)
+    model = _model_on_device(args, load_checkpoint(args.model))
     trained = model.info.get("provenance") or {}
     power_field = args.power_field or trained.get("power_field") or DEFAULT_POWER_FIELD
     clouds, clouds_r2, index, stamps, prov = load_points(args.points, power_field=power_field,

@@ -8,7 +8,15 @@ z up). For predictions ``P`` and ground truth ``G`` of shape
 - ``mae_cm_mean`` the average of the three axes' MAE;
 - ``mpjpe_cm = 100 · mean over frames and j in J of ‖P − G‖₂`` (mean
   per-joint position error, the mean Euclidean error);
-- per joint: MAE per axis and mean Euclidean error over frames.
+- per joint: MAE per axis and mean Euclidean error over frames;
+- ``pck_cm[t]``: the percentage of joints (over frames and ``J``) whose
+  Euclidean error is below ``t`` cm (PCK at 5 and 10 cm).
+
+Datasets whose true joints lie on a lattice (mmPose-NLP's 5 cm voxel
+centres, ``dataset.meta["joint_grid_m"]``) are also scored with each
+predicted joint snapped to the nearest lattice point, as a model that
+predicts voxels would be, raw and snapped, each unaligned and
+centroid-aligned (``summary["grid"]``).
 
 The mean-pose baseline predicts the training set's mean skeleton (stored in
 the checkpoint) for every frame.
@@ -38,9 +46,15 @@ __all__ = [
     "ALIGNMENTS",
     "register_alignment",
     "align",
+    "snap_to_grid",
+    "grid_scores",
+    "rounded",
+    "PCK_THRESHOLDS_CM",
 ]
 
 AXES = ("x", "y", "z")
+#: Euclidean error thresholds of the PCK scores, cm.
+PCK_THRESHOLDS_CM = (5.0, 10.0)
 
 
 def _align_none(pred, true, dataset=None):
@@ -91,7 +105,8 @@ def pose_metrics(pred_m, true_m, joints="all") -> dict:
     dict
         ``mae_cm`` {x, y, z}, ``mae_cm_mean``, ``mpjpe_cm``,
         ``per_joint_mae_cm`` ``(n_sel, 3)``, ``per_joint_euclid_cm``
-        ``(n_sel,)``, ``joints`` (indices), ``euclid_cm`` ``(n_frames, n_sel)``.
+        ``(n_sel,)``, ``joints`` (indices), ``euclid_cm`` ``(n_frames, n_sel)``,
+        ``pck_cm`` {"5", "10"}: percent of joints within that Euclidean error.
 
     Examples
     --------
@@ -120,7 +135,38 @@ def pose_metrics(pred_m, true_m, joints="all") -> dict:
         "per_joint_euclid_cm": euclid.mean(axis=0),
         "joints": idx,
         "euclid_cm": euclid,
+        "pck_cm": {f"{t:g}": float(100.0 * (euclid < t).mean()) for t in PCK_THRESHOLDS_CM},
     }
+
+
+def snap_to_grid(joints_m, step_m: float) -> np.ndarray:
+    """Every coordinate rounded to the nearest multiple of ``step_m`` (the lattice of mmPose-NLP's voxel centres).
+
+    Examples
+    --------
+    >>> snap_to_grid([[[0.024, -0.026, 0.101]]], 0.05).round(6).tolist()
+    [[[0.0, -0.05, 0.1]]]
+    """
+    if not step_m > 0:
+        raise ParameterError(f"step_m = {step_m!r} must be > 0")
+    return np.round(np.asarray(joints_m, np.float64) / step_m) * step_m
+
+
+def _short(m: dict) -> dict:
+    return {"mae_cm": m["mae_cm"], "mae_cm_mean": m["mae_cm_mean"], "mpjpe_cm": m["mpjpe_cm"], "pck_cm": m["pck_cm"]}
+
+
+def grid_scores(pred_m, true_m, step_m: float, joints="17", dataset=None) -> dict:
+    """17-joint scores raw and snapped to the ``step_m`` lattice, each unaligned and centroid-aligned.
+
+    Snapping is done in the data's own frame (where the true joints are
+    lattice points), before any alignment.
+    """
+    out = {"step_m": float(step_m), "joints": str(joints)}
+    for name, p in (("raw", np.asarray(pred_m, np.float64)), ("snapped", snap_to_grid(pred_m, step_m))):
+        out[name] = {a: _short(pose_metrics(*align(a, p, np.asarray(true_m, np.float64), dataset), joints))
+                     for a in ("none", "centroid")}
+    return out
 
 
 def evaluate_predictions(pred_m, true_m, baseline_m, *, align_name: str = "none", dataset=None) -> tuple:
@@ -169,6 +215,10 @@ def evaluate_predictions(pred_m, true_m, baseline_m, *, align_name: str = "none"
         "baseline_mae_cm_17_mean": b17["mae_cm_mean"],
         "baseline_mpjpe_cm_17": b17["mpjpe_cm"],
         "beats_baseline_every_axis_17": all(m17["mae_cm"][a] < b17["mae_cm"][a] for a in AXES),
+        "pck_cm": m25["pck_cm"],
+        "baseline_pck_cm": b25["pck_cm"],
+        "pck_cm_17": m17["pck_cm"],
+        "baseline_pck_cm_17": b17["pck_cm"],
         "per_joint": per_joint,
     }
     arrays = {
@@ -195,6 +245,11 @@ def evaluate_model(model, dataset, *, align_name: str = "none", batch_size: int 
     pred = model.predict_inputs(inputs, batch_size, windows)
     summary, arrays = evaluate_predictions(pred, dataset.joints_m, model.baseline(len(dataset)),
                                            align_name=align_name, dataset=dataset)
+    step = (dataset.meta or {}).get("joint_grid_m")
+    if step:
+        summary["grid"] = {"model": grid_scores(pred, dataset.joints_m, float(step), dataset=dataset),
+                           "baseline": grid_scores(model.baseline(len(dataset)), dataset.joints_m, float(step),
+                                                   dataset=dataset)}
     if windows is not None:
         summary["window"] = {"frames": int(windows.shape[1]), "padding": "earliest frame of the run repeated",
                              "runs": int(np.sum(windows[:, 0] == np.arange(len(dataset)))),
@@ -204,3 +259,14 @@ def evaluate_model(model, dataset, *, align_name: str = "none", batch_size: int 
                "encoder_clipped": stats.get("n_clipped", {}), "encoder_points": stats.get("n_points", 0),
                "encoder_dropped_points": stats.get("n_dropped", 0)}
     return summary, arrays
+
+
+def rounded(obj, digits: int = 3):
+    """``obj`` with every float rounded to ``digits`` decimals (3: 0.01 mm for values in cm), for JSON output."""
+    if isinstance(obj, float):
+        return round(obj, digits)
+    if isinstance(obj, dict):
+        return {k: rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [rounded(v, digits) for v in obj]
+    return obj

@@ -26,6 +26,7 @@ import torch
 from .checkpoint import PoseModel
 from .data.dataset import PoseDataset
 from .encode import ImageEncoder, MarsEncoder
+from .device import resolve_device
 from .errors import ParameterError
 from .data.windows import time_order, window_indices
 from .model import MODELS, TEMPORAL_KINDS, TemporalConfig, TemporalNet, build_model, model_kind
@@ -66,10 +67,19 @@ class TrainConfig:
         (``(0, 1)``: min and max).
     threads : int or None
         ``torch.set_num_threads`` during training (None leaves it).
+    device : {"cpu", "cuda", "auto"}
+        Where the network trains (:func:`pose.device.resolve_device`); the
+        model returned is on the CPU either way.
     max_minutes : float or None
-        Stop after the epoch that crosses this wall-clock budget.
+        Wall-clock budget, checked between batches: training stops at the
+        first batch boundary past it. A partly run epoch is discarded (its
+        weights are not kept and it is not in the history), so the model is
+        the one ``epochs = epochs_run`` gives (``info["discarded_batches"]``
+        counts the batches thrown away); if no epoch completed, the partly
+        trained network is kept and ``info["partial_epoch_batches"]`` says
+        how many batches it saw.
     progress : bool
-        tqdm progress bar on stderr.
+        tqdm progress bar on stderr, inside an epoch (only when stderr is a terminal).
     window : int
         Temporal model: frames per window (the newest and the ones before it).
     temporal : {"conv", "gru"}
@@ -111,6 +121,7 @@ class TrainConfig:
     image_size: int = 16
     quantiles: tuple = (0.0, 1.0)
     threads: int | None = 1
+    device: str = "cpu"
     max_minutes: float | None = None
     progress: bool = True
     third: str = "power"
@@ -232,7 +243,12 @@ def _progress(iterable, total, desc, enabled):
         from tqdm.auto import tqdm
     except ImportError:  # pragma: no cover - tqdm is a dependency
         return iterable
-    return tqdm(iterable, total=total, desc=desc, leave=False, file=sys.stderr, disable=not sys.stderr.isatty())
+    return tqdm(iterable, total=total, desc=desc, leave=False, file=sys.stderr, disable=not _on_terminal())
+
+
+def _on_terminal() -> bool:
+    """Whether stderr is a terminal (the progress bar is drawn only there)."""
+    return bool(getattr(sys.stderr, "isatty", lambda: False)())
 
 
 def target_stats(joints_m: np.ndarray, scaling: str = "standard"):
@@ -275,12 +291,13 @@ def _forward(net, x, idx, windows):
 
 @torch.no_grad()
 def _evaluate_loss(net, x, y_std, batch_size, windows=None):
+    """``(loss, mae_cm)``: standardised MSE and MAE in cm over every coordinate of the frames of ``x``."""
     net.eval()
     total, n = 0.0, 0
     abs_err = 0.0
     for s in range(0, x.shape[0], batch_size):
         yb = y_std[s : s + batch_size]
-        out = _forward(net, x, torch.arange(s, s + yb.shape[0]), windows)
+        out = _forward(net, x, torch.arange(s, s + yb.shape[0], device=x.device), windows)
         total += float(((out - yb) ** 2).sum())
         abs_err += float(((out - yb).abs() * net.target_scale).sum())
         n += yb.numel()
@@ -310,9 +327,12 @@ def train_model(train: PoseDataset, val: PoseDataset | None = None, config: Trai
     Returns
     -------
     PoseModel
-        Best-validation network, fitted encoder, training mean pose;
-        ``history`` holds per-epoch ``train_loss``, ``val_loss``
-        (standardised MSE), ``val_mae_cm`` and ``epoch_s``.
+        Best-validation network (on the CPU), fitted encoder, training mean
+        pose; ``history`` holds per-epoch ``train_loss``, ``val_loss``
+        (standardised MSE), ``val_mae_cm`` and ``epoch_s``; ``info`` has
+        ``best_epoch`` (1-based; 0: the start of a fine-tuning was kept),
+        ``best_val_loss`` and ``best_val_mae_cm``, the kept weights' values,
+        which are that epoch's entries in ``history``.
     """
     cfg = config or TrainConfig()
     if len(train) == 0:
@@ -403,15 +423,25 @@ def _train(train, val, cfg, model_config, log, init=None):
                           "train_runs": int(np.sum(w_train[:, 0].numpy() == np.arange(len(train)))),
                           "val_runs": 0 if w_val is None else int(np.sum(w_val[:, 0].numpy() == np.arange(len(val))))}
 
+    device = resolve_device(cfg.device)
+    info["device"] = device
+    net = net.to(device)
+    x_train, y_train = x_train.to(device), y_train.to(device)
+    w_train = None if w_train is None else w_train.to(device)
+    if x_val is not None:
+        x_val, y_val = x_val.to(device), y_val.to(device)
+        w_val = None if w_val is None else w_val.to(device)
     try:
         opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     except (RuntimeError, TypeError):  # fused Adam unavailable on this build
         opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    best_loss, best_state, best_epoch, since_best = math.inf, None, -1, 0
+    best_loss, best_mae, best_state, best_epoch, since_best = math.inf, float("nan"), None, -1, 0
     if init is not None and x_val is not None:  # fine-tuning keeps the start if no epoch beats it
-        best_loss, _ = _evaluate_loss(net, x_val, y_val, 512, w_val)
+        best_loss, best_mae = _evaluate_loss(net, x_val, y_val, 512, w_val)
         best_state = copy.deepcopy(net.state_dict())
-    stopped_early = False
+    stopped_early = out_of_time = False
+    deadline = None if cfg.max_minutes is None else t_start + 60.0 * float(cfg.max_minutes)
+    partial_batches = 0
     aug_rng = np.random.default_rng(cfg.seed)
     n = x_train.shape[0]
     n_batches = math.ceil(n / cfg.batch_size)
@@ -424,23 +454,36 @@ def _train(train, val, cfg, model_config, log, init=None):
                 _, first = np.unique(train.sequence, return_index=True)
                 offsets = offsets[first][np.unique(train.sequence, return_inverse=True)[1].reshape(-1)]
             moved = train.translated(offsets)
-            x_train = torch.from_numpy(encoder.encode(moved))
-            y_train = net.standardise(torch.from_numpy(moved.joints_m)).detach()
+            x_train = torch.from_numpy(encoder.encode(moved)).to(device)
+            y_train = net.standardise(torch.from_numpy(moved.joints_m).to(device)).detach()
         net.train()
         if temporal:
             batches = _temporal_batches(order_train, int(cfg.chunk_frames), cfg.batch_size, gen)
         else:
             perm = torch.randperm(n, generator=gen)
             batches = [perm[b * cfg.batch_size : (b + 1) * cfg.batch_size] for b in range(n_batches)]
-        total = 0.0
+        total, done = 0.0, 0
         for idx in _progress(batches, len(batches), f"epoch {epoch + 1}/{cfg.epochs}", cfg.progress):
+            if deadline is not None and time.perf_counter() > deadline:
+                out_of_time = True
+                break
+            done += 1
             if idx.numel() < 2 and cfg.model in ("mars", "temporal"):
                 continue  # batch norm needs two samples
+            idx = idx.to(device)
             opt.zero_grad(set_to_none=True)
             loss = torch.nn.functional.mse_loss(_forward(net, x_train, idx, w_train), y_train[idx])
             loss.backward()
             opt.step()
             total += float(loss.detach()) * idx.numel()
+        if out_of_time:  # a part of an epoch: not kept (the model is the one `epochs = epochs_run` gives)
+            partial_batches = done
+            if log is not None:
+                log(f"epoch {epoch + 1:3d}  stopped after {done} of {len(batches)} batches: the "
+                    f"{cfg.max_minutes:g}-minute budget is spent; this part of an epoch is "
+                    + ("discarded" if epoch > 0 or best_state is not None else
+                       "kept, as no epoch completed (the model is barely trained)"))
+            break
         train_loss = total / n
         if x_val is not None:
             val_loss, val_mae = _evaluate_loss(net, x_val, y_val, 512, w_val)
@@ -453,21 +496,27 @@ def _train(train, val, cfg, model_config, log, init=None):
         history["epoch_s"].append(dt)
         improved = val_loss < best_loss or x_val is None
         if improved:
-            best_loss, best_epoch, since_best = val_loss, epoch, 0
+            best_loss, best_mae, best_epoch, since_best = val_loss, val_mae, epoch, 0
             best_state = copy.deepcopy(net.state_dict())
         else:
             since_best += 1
         if log is not None:
-            log(f"epoch {epoch + 1:3d}  train {train_loss:.4f}  val {val_loss:.4f}  val MAE {val_mae:.2f} cm"
-                f"  {dt:.1f} s{'  *' if improved else ''}")
+            elapsed = time.perf_counter() - t_start
+            log(f"epoch {epoch + 1:3d}/{int(cfg.epochs)}  train {train_loss:.4f}  val {val_loss:.4f}  "
+                f"val MAE {val_mae:.2f} cm  {dt:.1f} s (total {elapsed / 60:.1f} min)"
+                f"{'  * best' if improved else f'  (best {best_epoch + 1}: {best_mae:.2f} cm)'}")
         if x_val is not None and since_best >= cfg.patience:
             stopped_early = True
             break
-        if cfg.max_minutes is not None and time.perf_counter() - t_start > 60.0 * cfg.max_minutes:
+        if deadline is not None and time.perf_counter() > deadline:
+            out_of_time = True
             break
     if best_state is not None:
         net.load_state_dict(best_state)
-    net.eval()
+    net = net.cpu().eval()
     info.update(best_epoch=best_epoch + 1, epochs_run=len(history["train_loss"]), stopped_early=stopped_early,
-                best_val_loss=best_loss, train_s=time.perf_counter() - t_start)
+                stopped_on_budget=out_of_time, best_val_loss=best_loss, best_val_mae_cm=best_mae,
+                train_s=time.perf_counter() - t_start)
+    if partial_batches:  # the budget ended inside an epoch
+        info["partial_epoch_batches" if best_state is None else "discarded_batches"] = partial_batches
     return PoseModel(net, encoder, mean_pose, history, info)

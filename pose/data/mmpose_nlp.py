@@ -135,6 +135,7 @@ def to_pose_dataset(data: "nlp.NlpData", *, frame: str = "centroid", name: str =
         first = np.maximum.accumulate(np.where(starts, np.arange(n), 0))
         t = (np.arange(n) - first) / ROW_RATE_HZ
     info = {"frame": frame, "row_rate_hz": ROW_RATE_HZ, "radar_rate_hz": RADAR_RATE_HZ,
+            "joint_grid_m": nlp.VOXEL_SIZE_M,  # joints are voxel centres, on a lattice of this step (pose.evaluate)
             "default_split": "sequence", "notes": list(data.notes), **data.summary()}
     if meta:
         info.update(meta)

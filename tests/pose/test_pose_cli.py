@@ -31,7 +31,7 @@ def test_train_evaluate_predict(tmp_path, capsys, moving_recording):
     assert all((figs / n).stat().st_size > 1000 for n in names)
 
     assert main(["pose", "evaluate", str(model), "--data", str(rec), "--per-joint"]) == 0
-    assert "beats the mean-pose baseline" in capsys.readouterr().out
+    assert "beats the mean pose in every axis" in capsys.readouterr().out
 
     pts = tmp_path / "pts.npz"
     save_npz(pts, clouds[:7])
