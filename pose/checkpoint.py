@@ -6,11 +6,11 @@ numbers, tensors), so it loads with ``torch.load(weights_only=True)``:
 ``format``, ``version``
     ``"fmcw-pose-checkpoint"``, 1.
 ``model``
-    ``{"kind": "mmpose" | "mars" | "mean" | "temporal", "config": {...}}``.
+    ``{"kind": "mmpose" | "mars" | "mean" | "temporal" | "points", "config": {...}}``.
 ``state_dict``
     the network's tensors (the target affine map included).
 ``encoder``
-    the fitted encoder (:meth:`ImageEncoder.to_dict` / :meth:`MarsEncoder.to_dict`).
+    the fitted encoder (:meth:`ImageEncoder.to_dict` / :meth:`MarsEncoder.to_dict` / :meth:`PointEncoder.to_dict`).
 ``mean_pose_m``
     ``(25, 3)`` float32: the training set's mean skeleton (the baseline).
 ``history``, ``info``
@@ -49,7 +49,7 @@ from fmcw.untrusted import open_untrusted
 from .data.dataset import PoseDataset
 from .encode import ORDERS, THIRD_CHANNELS, encoder_from_dict
 from .errors import CheckpointError, PoseError
-from .model import MODELS, TEMPORAL_KINDS, TemporalNet, build_model, config_dict, model_kind
+from .model import MODELS, TEMPORAL_KINDS, build_model, config_dict, model_kind
 from .skeleton import N_JOINTS
 
 __all__ = ["FORMAT", "VERSION", "PoseModel", "save_checkpoint", "load_checkpoint", "validate_model_config",
@@ -98,13 +98,18 @@ class PoseModel:
         raise PoseError("this model was trained on a single 3-D radar but the input has two clouds per frame")
 
     @property
+    def reads_windows(self) -> bool:
+        """Whether the network reads causal windows of frames (the temporal model, a multi-frame point-set model)."""
+        return bool(getattr(self.net, "reads_windows", False))
+
+    @property
     def window(self) -> int:
         """Frames a prediction reads: the temporal model's window, else 1."""
         return int(getattr(self.net, "window", 1))
 
     def windows_for(self, dataset: PoseDataset):
         """Causal windows of ``dataset`` for a temporal model (:func:`pose.data.windows.window_indices`), else None."""
-        if self.window == 1 and not isinstance(self.net, TemporalNet):
+        if not self.reads_windows:
             return None
         from .data.windows import window_indices
 
@@ -138,7 +143,7 @@ class PoseModel:
         """
         self.net.eval()
         out = []
-        if not isinstance(self.net, TemporalNet):
+        if not self.reads_windows:
             for s in range(0, inputs.shape[0], batch_size):
                 x = torch.from_numpy(np.ascontiguousarray(inputs[s : s + batch_size])).to(self.device)
                 out.append(self.net(x).cpu().numpy())
@@ -163,8 +168,9 @@ class PoseModel:
         single frames), oldest first; each frame's features are computed
         once per batch of windows.
         """
-        if not isinstance(self.net, TemporalNet):
-            raise PoseError(f"predict_windows needs a temporal model; this is {self.kind!r}")
+        if not self.reads_windows:
+            raise PoseError(f"predict_windows needs a model that reads windows; this is {self.kind!r} of "
+                            f"{self.window} frame(s)")
         n = inputs.shape[0]
         w = np.asarray(windows, np.int64)
         if w.ndim != 2 or w.shape[1] != self.window or (w.size and (w.min() < 0 or w.max() >= n)):
@@ -302,6 +308,15 @@ def validate_model_config(kind, config) -> dict:
         out["mlp_dropout"] = _fraction("mlp_dropout", c["mlp_dropout"])
         if c["temporal"] not in TEMPORAL_KINDS:
             raise CheckpointError(f"model config temporal = {c['temporal']!r:.40} is unknown; allowed: {TEMPORAL_KINDS}")
+    elif kind == "points":
+        out["window"] = _int_field("window", c["window"], 1, 256)
+        out["max_points"] = _int_field("max_points", c["max_points"], 1, 1024)
+        out["in_features"] = _int_field("in_features", c["in_features"], 7, 7)
+        out["point_mlp"] = _int_list("point_mlp", c["point_mlp"])
+        out["frame_features"] = _int_field("frame_features", c["frame_features"])
+        out["temporal_hidden"] = _int_field("temporal_hidden", c["temporal_hidden"])
+        out["hidden"] = _int_list("hidden", c["hidden"], allow_empty=True)
+        out["mlp_dropout"] = _fraction("mlp_dropout", c["mlp_dropout"])
     elif kind == "mars":
         out["grid"] = _int_field("grid", c["grid"], 1, 64)
         out["in_channels"] = _int_field("in_channels", c["in_channels"], 5, 5)
@@ -356,6 +371,18 @@ def parameter_count(kind: str, config: dict) -> int:
             total += _dense_parameters(n_in, width)
             n_in = width
         return total + _dense_parameters(n_in, nj3)
+    if kind == "points":
+        total, c_in = 0, config["in_features"]
+        for c in config["point_mlp"]:
+            total += _dense_parameters(c_in, c)
+            c_in = c
+        d, h = config["frame_features"], config["temporal_hidden"]
+        total += _dense_parameters(2 * c_in, d) + 2 * d + _dense_parameters(config["window"] * d, h) + 2 * h
+        n_in = h
+        for width in config["hidden"]:
+            total += _dense_parameters(n_in, width)
+            n_in = width
+        return total + _dense_parameters(n_in, nj3)
     convs, c_in, total = config["conv_channels"], config["in_channels"], 0
     for c in convs:
         total += 9 * c_in * c + c
@@ -400,6 +427,13 @@ def validate_encoder_dict(d, kind: str, config: dict) -> None:
         if d.get("third") == "density":
             need += ["density_xy", "density_xz"]
         _bounds_ok(d.get("bounds"), need, "mmpose-image")
+    elif kind == "points":
+        if d.get("kind") != "point-set":
+            raise CheckpointError(f"encoder {d.get('kind')!r:.40} does not feed model 'points'")
+        if d.get("max_points") != config["max_points"]:
+            raise CheckpointError(f"encoder max_points {d.get('max_points')!r:.20} differs from the model's "
+                                  f"{config['max_points']}")
+        _bounds_ok(d.get("bounds"), ["x_m", "y_m", "z_m", "velocity_mps", "power_db"], "point-set")
     else:
         if d.get("kind") != "mars-map":
             raise CheckpointError(f"encoder {d.get('kind')!r:.40} does not feed model 'mars'")

@@ -16,13 +16,13 @@ from .arguments import int_list, place, str_list
 
 __all__ = ["register"]
 
-_MODELS = ("mmpose", "mars", "mean", "temporal")
+_MODELS = ("mmpose", "mars", "mean", "temporal", "points")
 _PRESETS = ("paper",)
 #: ``--preset paper``: the mm-Pose paper's network, input and training. Adam and the MSE loss are the paper's;
 #: its batch size and epoch count were not found in the text available here, so the toolkit's are kept
 #: (batch 64, 30 epochs) and early stopping is off (patience = epochs), as a fixed-epoch Keras fit.
 _PAPER = {"model": "mmpose", "order": "depth", "third": "power", "target_scaling": "unit", "batch_size": 64,
-          "lr": 1e-3, "weight_decay": 0.0, "epochs": 30}
+          "lr": 1e-3, "weight_decay": 0.0, "epochs": 30, "optimizer": "adam", "schedule": "constant"}
 _ORDERS = ("depth", "power", "grid")
 _THIRDS = ("power", "constant", "density", "cross")
 _SPLIT_CHOICES = ("time", "subject", "sequence")
@@ -173,7 +173,8 @@ def register(sub) -> None:
     model.add_argument("--model", default=None, choices=_MODELS,
                    help="network (default mmpose); temporal: causal multi-frame model over --window frames")
     model.add_argument("--window", type=int, default=None,
-                   help="temporal model: frames per window, the newest and the ones before it (default 10)")
+                   help="temporal and point-set models: frames per window, the newest and the ones before it "
+                        "(default 10 for temporal, 1 for points)")
     model.add_argument("--pool", type=int, default=None,
                    help="temporal model: max pooling of the branches' feature maps before the frame layer "
                         "(1: none; default 2)")
@@ -186,6 +187,8 @@ def register(sub) -> None:
                         "slower epochs; default 4)")
     model.add_argument("--temporal", default=None, choices=("conv", "gru"),
                    help="temporal model: window-wide causal temporal convolution or a GRU (default conv)")
+    model.add_argument("--max-points", type=int, default=None, metavar="N",
+                       help="point-set model: points kept a frame, evenly spaced when there are more (default 64)")
     model.add_argument("--preset", default=None, choices=_PRESETS,
                    help="paper: the mm-Pose paper's network and input (mmpose, depth order, power channel, "
                         "targets scaled to [0, 1] per axis, Adam 1e-3 on MSE, batch 64, 30 epochs, no early "
@@ -199,6 +202,19 @@ def register(sub) -> None:
     training.add_argument("--augment-shift-m", type=float, default=0.0,
                    help="translation augmentation: move each training frame by up to this many metres in x and "
                         "y, anew every epoch (default 0: off)")
+    training.add_argument("--augment-rotate-deg", type=float, default=None, metavar="DEG",
+                          help="point-set model: turn each training frame's points and skeleton about the vertical "
+                               "by up to DEG degrees, anew every batch (default 0: off)")
+    training.add_argument("--augment-mirror", action="store_true",
+                          help="point-set model: mirror half the training frames left to right, joints swapped")
+    training.add_argument("--augment-drop", type=float, default=None, metavar="P",
+                          help="point-set model: drop each training point with probability P, anew every batch "
+                               "(default 0: off)")
+    training.add_argument("--optimizer", default=None, choices=("adam", "adamw"),
+                          help="adam (weight decay as an L2 gradient term) or adamw (decoupled; default adam)")
+    training.add_argument("--schedule", default=None, choices=("constant", "plateau"),
+                          help="learning rate: constant, or halved after 2 epochs without a better validation "
+                               "loss (default constant); neither depends on --epochs")
     training.add_argument("--batch-size", type=int, default=None, help="training frames per batch (default 64)")
     training.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3)")
     training.add_argument("--weight-decay", type=float, default=None, help="Adam L2 penalty (default 0)")
@@ -266,6 +282,10 @@ def register(sub) -> None:
 
 #: Options of ``pose train`` that only the temporal model reads (TrainConfig fields; unset: its defaults).
 _TEMPORAL_OPTIONS = ("window", "pool", "temporal", "newest_features", "chunk_frames")
+#: Options of ``pose train`` that only the point-set model reads (``--window`` and ``--chunk-frames`` too).
+_POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop")
+#: Options that the temporal and the point-set models share.
+_WINDOW_OPTIONS = ("window", "chunk_frames")
 
 
 def _train_settings(args) -> dict:
@@ -273,9 +293,10 @@ def _train_settings(args) -> dict:
     from .errors import ParameterError
 
     given = {"model": args.model, "order": args.order, "third": args.third, "batch_size": args.batch_size,
-             "lr": args.lr, "weight_decay": args.weight_decay, "epochs": args.epochs, "patience": args.patience}
+             "lr": args.lr, "weight_decay": args.weight_decay, "epochs": args.epochs, "patience": args.patience,
+             "optimizer": args.optimizer, "schedule": args.schedule}
     out = {"model": "mmpose", "order": "grid", "third": "power", "batch_size": 64, "lr": 1e-3, "weight_decay": 0.0,
-           "epochs": 30, "patience": 6, "target_scaling": "standard"}
+           "epochs": 30, "patience": 6, "target_scaling": "standard", "optimizer": "adam", "schedule": "constant"}
     if args.preset == "paper":
         for key, value in _PAPER.items():
             if key != "epochs" and given.get(key) is not None and given[key] != value:
@@ -285,11 +306,13 @@ def _train_settings(args) -> dict:
         epochs = given["epochs"] if given["epochs"] is not None else out["epochs"]
         out["patience"] = max(1, int(epochs))  # a fixed number of epochs, as the paper trains
     out.update({k: v for k, v in given.items() if v is not None})
-    for key in _TEMPORAL_OPTIONS:  # the temporal model's own options: refused for another network, never ignored
+    for key in dict.fromkeys(_TEMPORAL_OPTIONS + _POINT_OPTIONS):  # a model's own options: refused for another
         value = getattr(args, key)
-        if value is not None:
-            if out["model"] != "temporal":
-                raise ParameterError(f"--{key.replace('_', '-')} applies to --model temporal only; "
+        if value is not None and value is not False:
+            models = ("temporal", "points") if key in _WINDOW_OPTIONS else \
+                ("temporal",) if key in _TEMPORAL_OPTIONS else ("points",)
+            if out["model"] not in models:
+                raise ParameterError(f"--{key.replace('_', '-')} applies to --model {' or '.join(models)} only; "
                                      f"this trains {out['model']!r}")
             out[key] = value
     if args.preset == "paper" and args.augment_shift_m:

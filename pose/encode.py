@@ -94,6 +94,8 @@ __all__ = [
     "mars_feature_maps",
     "ImageEncoder",
     "MarsEncoder",
+    "PointEncoder",
+    "point_slots",
     "encoder_from_dict",
 ]
 
@@ -574,7 +576,118 @@ class MarsEncoder:
         return cls(grid=int(d["grid"]), bounds={k: tuple(v) for k, v in d["bounds"].items()})
 
 
-_ENCODERS = {ImageEncoder.kind: ImageEncoder, MarsEncoder.kind: MarsEncoder}
+def point_slots(offsets, capacity: int):
+    """``(keep, frame, slot)`` for the points of frames ``offsets``: at most ``capacity`` a frame.
+
+    A frame with more points keeps ``capacity`` of them evenly spaced in its
+    stored order (ranks ``ceil(k * count / capacity)``), so the choice is
+    the same on every run. ``keep`` is a boolean mask over all points;
+    ``frame`` and ``slot`` give each kept point's place.
+
+    Examples
+    --------
+    >>> keep, frame, slot = point_slots([0, 2, 7], 3)
+    >>> keep.astype(int).tolist(), frame.tolist(), slot.tolist()
+    ([1, 1, 1, 0, 1, 0, 1], [0, 0, 1, 1, 1], [0, 1, 0, 1, 2])
+    """
+    off = np.asarray(offsets, np.int64)
+    counts = np.diff(off)
+    frame_of_point = np.repeat(np.arange(counts.size), counts)
+    rank = np.arange(off[-1] if off.size else 0) - off[:-1][frame_of_point]
+    c = counts[frame_of_point]
+    over = c > capacity
+    slot = np.where(over, (rank * capacity) // np.maximum(c, 1), rank)
+    # over capacity: the first point of each slot, rank ceil(slot * count / capacity), holds it
+    keep = ~over | (rank == (slot * c + capacity - 1) // capacity)
+    return keep, frame_of_point[keep], slot[keep]
+
+
+@dataclass
+class PointEncoder:
+    """The point-set model's input: up to ``max_points`` points a frame, ``(max_points, 7)`` features each.
+
+    Features of a point: x, y and z minus the centre of the training points'
+    box, divided by one scale for all three (half the box's largest side),
+    so that a rotation about the vertical stays a rotation; velocity and
+    power normalised to [0, 1] by their training bounds; 1 for a point of
+    R-2 (two-radar data), else 0; and 1 (an empty slot is all zeros, its
+    last feature 0). A frame with more than ``max_points`` points keeps
+    evenly spaced ones (:func:`point_slots`).
+    """
+
+    max_points: int = 64
+    bounds: dict | None = None
+    last_stats: dict = field(default_factory=dict, repr=False, compare=False)
+
+    kind = "point-set"
+    N_FEATURES = 7
+    _KEYS = ("x_m", "y_m", "z_m", "velocity_mps", "power_db")
+
+    def __post_init__(self):
+        self.max_points = int(self.max_points)
+        if not 1 <= self.max_points <= 1024:
+            raise ParameterError(f"max_points = {self.max_points} is outside the allowed range [1, 1024]")
+
+    @property
+    def input_shape(self) -> tuple:
+        return (self.max_points, self.N_FEATURES)
+
+    def fit(self, dataset: PoseDataset, quantiles=(0.0, 1.0)) -> "PointEncoder":
+        q = _check_quantiles(quantiles)
+        pts = dataset.clouds.points if dataset.clouds_xz is None else \
+            np.concatenate([dataset.clouds.points, dataset.clouds_xz.points])
+        self.bounds = {k: _fit_bounds(pts[:, c], q) for k, c in zip(self._KEYS, (_X, _Y, _Z, _V, _P))}
+        return self
+
+    @property
+    def centre_m(self) -> np.ndarray:
+        """``(3,)``: the point (x, y, z) that the encoded coordinates are relative to."""
+        return np.array([(self.bounds[k][0] + self.bounds[k][1]) / 2 for k in self._KEYS[:3]], np.float32)
+
+    @property
+    def scale_m(self) -> float:
+        """Metres per unit of the encoded coordinates."""
+        return float(max(max((self.bounds[k][1] - self.bounds[k][0]) / 2 for k in self._KEYS[:3]), 1e-3))
+
+    def encode(self, dataset: PoseDataset) -> np.ndarray:
+        return self.encode_clouds(dataset.clouds, dataset.clouds_xz)
+
+    def encode_clouds(self, cloud: Clouds, cloud_xz: Clouds | None = None) -> np.ndarray:
+        if self.bounds is None:
+            raise ParameterError("the encoder has no bounds: call fit(training_data) first")
+        radar = np.zeros(cloud.points.shape[0], np.float32)
+        if cloud_xz is not None:
+            radar = np.concatenate([radar, np.ones(cloud_xz.points.shape[0], np.float32)])
+            frame = np.concatenate([cloud.frame_of_point, cloud_xz.frame_of_point])
+            order = np.argsort(frame, kind="stable")
+            cloud, radar = _merge_frames(cloud, cloud_xz), radar[order]
+        pts = cloud.points
+        feats = np.empty((pts.shape[0], self.N_FEATURES), np.float32)
+        feats[:, :3] = (pts[:, :3] - self.centre_m) / np.float32(self.scale_m)
+        clipped = {}
+        for j, (k, c) in enumerate((("velocity_mps", _V), ("power_db", _P))):
+            feats[:, 3 + j], clipped[k] = normalise(pts[:, c], *self.bounds[k])
+        feats[:, 5] = radar
+        feats[:, 6] = 1.0
+        keep, frame, slot = point_slots(cloud.offsets, self.max_points)
+        out = np.zeros((len(cloud), self.max_points, self.N_FEATURES), np.float32)
+        out[frame, slot] = feats[keep]
+        self.last_stats = {"n_points": int(pts.shape[0]), "n_clipped": clipped,
+                           "n_dropped": int(pts.shape[0] - int(keep.sum()))}
+        return out
+
+    def to_dict(self) -> dict:
+        if self.bounds is None:
+            raise ParameterError("the encoder has no bounds: call fit(training_data) first")
+        return {"kind": self.kind, "max_points": self.max_points,
+                "bounds": {k: [float(v[0]), float(v[1])] for k, v in self.bounds.items()}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PointEncoder":
+        return cls(max_points=int(d["max_points"]), bounds={k: tuple(v) for k, v in d["bounds"].items()})
+
+
+_ENCODERS = {ImageEncoder.kind: ImageEncoder, MarsEncoder.kind: MarsEncoder, PointEncoder.kind: PointEncoder}
 
 
 def encoder_from_dict(d: dict):

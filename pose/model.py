@@ -50,6 +50,9 @@ __all__ = [
     "TemporalConfig",
     "TemporalNet",
     "TemporalPredictor",
+    "WindowNet",
+    "PointNet",
+    "PointNetConfig",
     "TEMPORAL_KINDS",
     "MODELS",
     "build_model",
@@ -303,7 +306,43 @@ class TemporalConfig:
                             conv_ranks=tuple(self.conv_ranks))
 
 
-class TemporalNet(_TargetAffine):
+class WindowNet(_TargetAffine):
+    """A network split into per-frame features and a head over a window of them (:class:`TemporalPredictor`).
+
+    Subclasses give ``frame_features(frames) -> (M, cached_features)``,
+    ``from_features(feats (B, window, cached_features)) -> (B, 25*3)``,
+    ``frame_shape`` (one encoded frame) and ``reads_windows`` (whether the
+    training and evaluation code must hand it causal windows).
+    """
+
+    reads_windows = True
+
+    @property
+    def window(self) -> int:
+        return int(self.config.window)
+
+    def forward_standardised(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() == len(self.frame_shape) + 1 and self.window == 1:  # single frames
+            x = x[:, None]
+        b, n = x.shape[:2]
+        if n != self.window:
+            raise ParameterError(f"input holds windows of {n} frames; this model reads {self.window}")
+        f = self.frame_features(x.reshape(b * n, *x.shape[2:]))
+        return self.from_features(f.reshape(b, n, -1))
+
+    def forward_frames(self, frames: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
+        """Standardised outputs for ``windows`` (``(B, window)`` indices into ``frames``), features once per frame."""
+        uniq, inv = torch.unique(windows, return_inverse=True)
+        f = self.frame_features(frames[uniq])
+        return self.from_features(f[inv])
+
+    def forward_windows(self, frames: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
+        """Joints in metres ``(B, 25, 3)`` for ``windows`` of ``frames`` (see :meth:`forward_frames`)."""
+        z = self.forward_frames(frames, windows)
+        return (z * self.target_scale + self.target_mean).reshape(z.shape[0], -1, 3)
+
+
+class TemporalNet(WindowNet):
     """Causal multi-frame network. Input ``(B, window, 2, 3, N, N)``: the window's frames, oldest first.
 
     :meth:`frame_features` and :meth:`from_features` split the network so
@@ -349,8 +388,9 @@ class TemporalNet(_TargetAffine):
         self._init_target(cfg.n_joints)
 
     @property
-    def window(self) -> int:
-        return int(self.config.window)
+    def frame_shape(self) -> tuple:
+        """One encoded frame: ``(2, 3, N, N)``."""
+        return (2, int(self.config.in_channels), int(self.config.image_size), int(self.config.image_size))
 
     def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
         """``(M, 2, 3, N, N)`` single frames -> ``(M, cached_features)``: the frame layer's, then the newest-frame path's."""
@@ -373,23 +413,106 @@ class TemporalNet(_TargetAffine):
             z = torch.cat([z, feats[:, -1, d:]], dim=1)
         return self.head(z)
 
-    def forward_standardised(self, x: torch.Tensor) -> torch.Tensor:
-        b, n = x.shape[:2]
-        if n != self.window:
-            raise ParameterError(f"input holds windows of {n} frames; this model reads {self.window}")
-        f = self.frame_features(x.reshape(b * n, *x.shape[2:]))
-        return self.from_features(f.reshape(b, n, -1))
 
-    def forward_frames(self, frames: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
-        """Standardised outputs for ``windows`` (``(B, window)`` indices into ``frames``), features once per frame."""
-        uniq, inv = torch.unique(windows, return_inverse=True)
-        f = self.frame_features(frames[uniq])
-        return self.from_features(f[inv])
+@dataclass
+class PointNetConfig:
+    """The point-set model: a per-point MLP, symmetric pooling, a causal window of frames, an MLP head.
 
-    def forward_windows(self, frames: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
-        """Joints in metres ``(B, 25, 3)`` for ``windows`` of ``frames`` (see :meth:`forward_frames`)."""
-        z = self.forward_frames(frames, windows)
-        return (z * self.target_scale + self.target_mean).reshape(z.shape[0], -1, 3)
+    Per frame (:class:`pose.encode.PointEncoder`: up to ``max_points``
+    points of ``in_features`` features, the last one 1 for a point and 0
+    for an empty slot): the same dense layers ``point_mlp`` (ReLU) on every
+    point; the maximum and the mean of each feature over the frame's points
+    (empty slots left out; a frame without points gives zeros), joined; one
+    dense layer to ``frame_features`` units (batch norm, ReLU, dropout).
+    Over the window of ``window`` frames, oldest first (1: the newest frame
+    alone): one dense layer over the stacked frame features to
+    ``temporal_hidden`` units (batch norm, ReLU, dropout), so each frame's
+    age is its place in the window; then dense layers ``hidden`` (ReLU,
+    dropout) and the linear ``25 x 3`` output. A frame's features do not
+    depend on its age, so a rolling window computes only the new frame's
+    (:class:`TemporalPredictor`): the cost per new frame does not grow with
+    the window.
+    """
+
+    window: int = 1
+    max_points: int = 64
+    in_features: int = 7
+    point_mlp: tuple = (64, 128, 256)
+    frame_features: int = 256
+    temporal_hidden: int = 512
+    hidden: tuple = (256, 128)
+    mlp_dropout: float = 0.1
+    n_joints: int = N_JOINTS
+
+    def __post_init__(self):
+        for name in ("window", "max_points", "in_features", "frame_features", "temporal_hidden"):
+            if int(getattr(self, name)) < 1:
+                raise ParameterError(f"{name} = {getattr(self, name)!r} must be >= 1")
+        if not self.point_mlp or min(int(c) for c in self.point_mlp) < 1:
+            raise ParameterError(f"point_mlp = {self.point_mlp!r} must be one or more positive widths")
+
+    @property
+    def cached_features(self) -> int:
+        """Width of the per-frame vector a rolling window caches."""
+        return int(self.frame_features)
+
+
+class PointNet(WindowNet):
+    """Point-set model (PointNet-style). Input ``(B, window, P, F)`` (or ``(B, P, F)`` with ``window`` 1).
+
+    Examples
+    --------
+    >>> net = PointNet(PointNetConfig(window=3, point_mlp=(8,), frame_features=8, temporal_hidden=8, hidden=(8,)))
+    >>> net.eval()(torch.zeros(2, 3, 64, 7)).shape
+    torch.Size([2, 25, 3])
+    """
+
+    input_kind = "point-set"
+
+    def __init__(self, config: PointNetConfig | None = None):
+        super().__init__()
+        cfg = config or PointNetConfig()
+        self.config = cfg
+        layers, c_in = [], int(cfg.in_features)
+        for c in cfg.point_mlp:
+            layers += [nn.Linear(c_in, int(c)), nn.ReLU()]
+            c_in = int(c)
+        self.points = nn.Sequential(*layers)
+        self.frame = nn.Sequential(nn.Linear(2 * c_in, cfg.frame_features), nn.BatchNorm1d(cfg.frame_features),
+                                   nn.ReLU(), nn.Dropout(cfg.mlp_dropout))
+        h = cfg.temporal_hidden
+        self.temporal = nn.Sequential(nn.Linear(cfg.window * cfg.frame_features, h), nn.BatchNorm1d(h), nn.ReLU(),
+                                      nn.Dropout(cfg.mlp_dropout))
+        layers, n_in = [], h
+        for width in cfg.hidden:
+            layers += [nn.Linear(n_in, int(width)), nn.ReLU(), nn.Dropout(cfg.mlp_dropout)]
+            n_in = int(width)
+        layers.append(nn.Linear(n_in, cfg.n_joints * 3))
+        self.head = nn.Sequential(*layers)
+        self._init_target(cfg.n_joints)
+
+    @property
+    def reads_windows(self) -> bool:
+        return self.window > 1
+
+    @property
+    def frame_shape(self) -> tuple:
+        """One encoded frame: ``(max_points, in_features)``."""
+        return (int(self.config.max_points), int(self.config.in_features))
+
+    def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
+        """``(M, P, F)`` single frames -> ``(M, frame_features)``."""
+        valid = frames[..., -1:] > 0.5
+        h = self.points(frames)
+        count = valid.sum(dim=1).clamp(min=1)
+        mean = torch.where(valid, h, torch.zeros((), dtype=h.dtype, device=h.device)).sum(dim=1) / count
+        # ReLU outputs are >= 0, so 0 in the empty slots leaves the maximum of the points (0 for no point)
+        top = torch.where(valid, h, torch.zeros((), dtype=h.dtype, device=h.device)).amax(dim=1)
+        return self.frame(torch.cat([top, mean], dim=1))
+
+    def from_features(self, feats: torch.Tensor) -> torch.Tensor:
+        """``(B, window, frame_features)``, oldest first -> standardised ``(B, 25*3)``."""
+        return self.head(self.temporal(feats.flatten(1)))
 
 
 class TemporalPredictor:
@@ -421,8 +544,8 @@ class TemporalPredictor:
 
     def __init__(self, model, *, optimise: bool = False):
         net = getattr(model, "net", model)
-        if not isinstance(net, TemporalNet):
-            raise ParameterError(f"TemporalPredictor needs a temporal model, got {type(net).__name__}")
+        if not isinstance(net, WindowNet):
+            raise ParameterError(f"TemporalPredictor needs a temporal model or a point-set model, got {type(net).__name__}")
         self.net = net.eval()
         self.encoder = getattr(model, "encoder", None)
         self._frame_fn, self._window_fn = self.net.frame_features, self.net.from_features
@@ -442,9 +565,9 @@ class TemporalPredictor:
 
     @torch.inference_mode()
     def step(self, frame_input) -> np.ndarray:
-        """Skeleton ``(25, 3)`` float32 metres of the newest frame from its encoding ``(2, 3, N, N)``."""
+        """Skeleton ``(25, 3)`` float32 metres of the newest frame from its encoding (``net.frame_shape``)."""
         x = torch.as_tensor(np.asarray(frame_input, np.float32))
-        if x.dim() == 4:
+        if x.dim() == len(self.net.frame_shape):
             x = x[None]
         f = self._frame_fn(x)[0]
         if self._feats is None:
@@ -476,7 +599,7 @@ class _Part(nn.Module):
         return self.net.frame_features(x) if self.which == "frame" else self.net.from_features(x)
 
 
-def _optimised_parts(net: TemporalNet):
+def _optimised_parts(net: WindowNet):
     """int8 linear layers, then ``frame_features`` and ``from_features`` traced and frozen."""
     import copy
     import warnings
@@ -485,7 +608,7 @@ def _optimised_parts(net: TemporalNet):
         warnings.simplefilter("ignore")
         q = torch.ao.quantization.quantize_dynamic(copy.deepcopy(net).eval(), {nn.Linear, nn.GRU}, dtype=torch.qint8)
         cfg = net.config
-        frame = torch.zeros(1, 2, cfg.in_channels, cfg.image_size, cfg.image_size)
+        frame = torch.zeros(1, *net.frame_shape)
         feats = torch.zeros(1, cfg.window, cfg.cached_features)
         with torch.inference_mode(False), torch.no_grad():
             parts = [torch.jit.freeze(torch.jit.trace(_Part(q, w).eval(), (x,), check_trace=False))
@@ -499,6 +622,7 @@ MODELS = {
     "mars": (MarsCnn, MarsCnnConfig),
     "mean": (MeanPose, MeanPoseConfig),
     "temporal": (TemporalNet, TemporalConfig),
+    "points": (PointNet, PointNetConfig),
 }
 
 

@@ -25,16 +25,20 @@ import torch
 
 from .checkpoint import PoseModel
 from .data.dataset import PoseDataset
-from .encode import ImageEncoder, MarsEncoder
+from .encode import ImageEncoder, MarsEncoder, PointEncoder
 from .device import resolve_device
 from .errors import ParameterError
 from .data.windows import time_order, window_indices
-from .model import MODELS, TEMPORAL_KINDS, TemporalConfig, TemporalNet, build_model, model_kind
+from .model import MODELS, TEMPORAL_KINDS, TemporalConfig, build_model, model_kind
+from .skeleton import LEFT_JOINTS, RIGHT_JOINTS
 
 __all__ = ["TrainConfig", "train_model", "encoder_for", "training_provenance", "target_stats", "TARGET_SCALINGS"]
 
 #: How targets are normalised for the loss (see :class:`TrainConfig`).
 TARGET_SCALINGS = ("standard", "unit")
+#: Optimisers and learning-rate schedules of :class:`TrainConfig`.
+OPTIMIZERS = ("adam", "adamw")
+SCHEDULES = ("constant", "plateau")
 
 
 @dataclass
@@ -80,8 +84,9 @@ class TrainConfig:
         how many batches it saw.
     progress : bool
         tqdm progress bar on stderr, inside an epoch (only when stderr is a terminal).
-    window : int
-        Temporal model: frames per window (the newest and the ones before it).
+    window : int or None
+        Temporal and point-set models: frames per window (the newest and the
+        ones before it); None: 10 for the temporal model, 1 for the point-set one.
     temporal : {"conv", "gru"}
         Temporal model: how the window's per-frame features are combined.
     pool : int
@@ -102,6 +107,27 @@ class TrainConfig:
         ``"standard"``: targets z-scored per coordinate (the toolkit's
         default); ``"unit"``: scaled to [0, 1] over the training joints'
         extent per axis, the same range for every joint (the paper's).
+    max_points : int
+        Point-set model: points kept a frame (:class:`pose.encode.PointEncoder`).
+    optimizer : {"adam", "adamw"}
+        Adam with ``weight_decay`` as an L2 penalty in the gradient, or AdamW
+        (decoupled weight decay).
+    schedule : {"constant", "plateau"}
+        Learning rate: constant, or halved after ``plateau_epochs`` epochs
+        without a better validation loss. Neither depends on ``epochs``, so
+        a run cut short (by ``max_minutes``) is reproduced by ``epochs``.
+    plateau_epochs : int
+    augment_rotate_deg : float
+        Point-set model: each training frame (its points and skeleton
+        together) turned about the vertical through the encoder's centre by
+        a uniform random angle in ``[-a, a]`` degrees, anew every batch (a
+        window's frames by one angle). 0: off.
+    augment_mirror : bool
+        Point-set model: half the training frames mirrored (x -> -x about the
+        encoder's centre, left and right joints swapped). Off by default.
+    augment_drop : float
+        Point-set model: each point of a training frame left out with this
+        probability, anew every batch. 0: off.
     augment_shift_m : float
         Translation augmentation: every epoch each training frame (its
         clouds and skeleton together) is moved by a fresh uniform random
@@ -126,22 +152,44 @@ class TrainConfig:
     progress: bool = True
     third: str = "power"
     augment_shift_m: float = 0.0
-    window: int = 10
+    window: int | None = None
     temporal: str = "conv"
     pool: int = 2
     newest_features: int = 0
     chunk_frames: int = 4
     target_scaling: str = "standard"
+    max_points: int = 64
+    optimizer: str = "adam"
+    schedule: str = "constant"
+    plateau_epochs: int = 2
+    augment_rotate_deg: float = 0.0
+    augment_mirror: bool = False
+    augment_drop: float = 0.0
 
     def __post_init__(self):
+        if self.window is None:  # the model's own default
+            self.window = 10 if self.model == "temporal" else 1
         if self.model not in MODELS:
             raise ParameterError(f"model = {self.model!r} is unknown; allowed: {sorted(MODELS)}")
         if self.target_scaling not in TARGET_SCALINGS:
             raise ParameterError(f"target_scaling = {self.target_scaling!r} is unknown; allowed: {TARGET_SCALINGS}")
         if self.temporal not in TEMPORAL_KINDS:
             raise ParameterError(f"temporal = {self.temporal!r} is unknown; allowed: {TEMPORAL_KINDS}")
+        if self.optimizer not in OPTIMIZERS:
+            raise ParameterError(f"optimizer = {self.optimizer!r} is unknown; allowed: {OPTIMIZERS}")
+        if self.schedule not in SCHEDULES:
+            raise ParameterError(f"schedule = {self.schedule!r} is unknown; allowed: {SCHEDULES}")
+        if not (0.0 <= float(self.augment_drop) < 1.0):
+            raise ParameterError(f"augment_drop = {self.augment_drop!r} is outside the allowed range [0, 1)")
+        if not (0.0 <= float(self.augment_rotate_deg) <= 180.0):
+            raise ParameterError(f"augment_rotate_deg = {self.augment_rotate_deg!r} is outside the allowed "
+                                 "range [0, 180]")
+        if self.model != "points" and (self.augment_drop or self.augment_rotate_deg or self.augment_mirror):
+            raise ParameterError("rotation, mirror and point-dropout augmentation are for the point-set model "
+                                 f"(model='points'); this trains {self.model!r}")
         for name, low in (("epochs", 0), ("batch_size", 1), ("patience", 1), ("image_size", 1), ("window", 1),
-                          ("chunk_frames", 1), ("pool", 1), ("newest_features", 0)):
+                          ("chunk_frames", 1), ("pool", 1), ("newest_features", 0), ("max_points", 1),
+                          ("plateau_epochs", 1)):
             if int(getattr(self, name)) < low:
                 raise ParameterError(f"{name} = {getattr(self, name)!r} must be >= {low}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
@@ -156,6 +204,8 @@ def encoder_for(config: TrainConfig):
         return ImageEncoder(size=config.image_size, order=config.order, third=config.third)
     if config.model == "mars":
         return MarsEncoder()
+    if config.model == "points":
+        return PointEncoder(max_points=config.max_points)
     return None
 
 
@@ -347,6 +397,67 @@ def train_model(train: PoseDataset, val: PoseDataset | None = None, config: Trai
             torch.set_num_threads(old_threads)
 
 
+class _PointAugment:
+    """Rotation about the vertical, mirroring and point dropout of point-set training batches (on the device).
+
+    The encoded coordinates are ``(p - centre) / scale`` with one scale for
+    every axis, so turning or mirroring them about the origin turns or
+    mirrors the points about the encoder's centre; the joints (metres) are
+    moved the same way about the same centre. Draws come from the training
+    generator: a seeded run repeats.
+    """
+
+    def __init__(self, cfg, encoder, gen, device):
+        self.angle = math.radians(float(cfg.augment_rotate_deg))
+        self.mirror = bool(cfg.augment_mirror)
+        self.drop = float(cfg.augment_drop)
+        self.active = bool(self.angle or self.mirror or self.drop)
+        self.gen, self.device = gen, device
+        if self.active:
+            self.centre = torch.as_tensor(encoder.centre_m, dtype=torch.float32, device=device)
+            swap = np.arange(25)
+            swap[list(LEFT_JOINTS)], swap[list(RIGHT_JOINTS)] = list(RIGHT_JOINTS), list(LEFT_JOINTS)
+            self.swap = torch.as_tensor(swap, device=device)
+
+    def _draw(self, n):
+        """``(cos, sin, mirrored)`` per sample, ``(n,)`` each."""
+        theta = (2 * torch.rand(n, generator=self.gen) - 1) * self.angle
+        flip = torch.rand(n, generator=self.gen) < 0.5 if self.mirror else torch.zeros(n, dtype=torch.bool)
+        return theta.cos().to(self.device), theta.sin().to(self.device), flip.to(self.device)
+
+    def _points(self, x, c, s, f):
+        """Frames ``(m, P, F)`` moved by per-frame ``c, s, f``; points dropped."""
+        x = x.clone()
+        px = torch.where(f[:, None], -x[..., 0], x[..., 0])
+        py = x[..., 1]
+        x[..., 0], x[..., 1] = c[:, None] * px - s[:, None] * py, s[:, None] * px + c[:, None] * py
+        if self.drop:
+            keep = (torch.rand(x.shape[:2], generator=self.gen) >= self.drop).to(self.device)
+            x = x * keep[..., None]
+        return x
+
+    def _joints(self, j, c, s, f):
+        """Skeletons ``(m, 25, 3)`` metres moved like their points."""
+        j = j - self.centre
+        j = torch.where(f[:, None, None], j[:, self.swap] * torch.tensor([-1.0, 1.0, 1.0], device=j.device), j)
+        jx, jy = j[..., 0], j[..., 1]
+        j = torch.stack([c[:, None] * jx - s[:, None] * jy, s[:, None] * jx + c[:, None] * jy, j[..., 2]], dim=-1)
+        return j + self.centre
+
+    def forward(self, net, x, joints_m, idx, windows):
+        """``(standardised output, standardised target)`` of the augmented batch ``idx``."""
+        if windows is None:
+            c, s, f = self._draw(idx.numel())
+            xb = self._points(x[idx], c, s, f)
+            return net.forward_standardised(xb), net.standardise(self._joints(joints_m[idx], c, s, f))
+        uniq, inv = torch.unique(windows[idx], return_inverse=True)
+        c, s, f = (v.expand(uniq.numel()) for v in self._draw(1))  # one move for the whole batch
+        frames = self._points(x[uniq], c, s, f)
+        n = idx.numel()
+        out = net.from_features(net.frame_features(frames)[inv])
+        return out, net.standardise(self._joints(joints_m[idx], c[:1].expand(n), s[:1].expand(n), f[:1].expand(n)))
+
+
 def _widen_bounds(encoder, shift_m: float) -> None:
     """Room in the encoder's depth and lateral bounds for points moved by up to ``shift_m``."""
     b = getattr(encoder, "bounds", None)
@@ -377,10 +488,12 @@ def _train(train, val, cfg, model_config, log, init=None):
         if cfg.model == "temporal" and model_config is None:
             model_config = TemporalConfig(window=int(cfg.window), temporal=cfg.temporal, image_size=cfg.image_size,
                                           pool=int(cfg.pool), newest_features=int(cfg.newest_features))
+        if cfg.model == "points" and (model_config is None or isinstance(model_config, dict)):
+            model_config = {"window": int(cfg.window), "max_points": int(cfg.max_points), **(model_config or {})}
         net = build_model(cfg.model, model_config)
         net.set_target_stats(offset, scale)
         encoder = encoder_for(cfg)
-    temporal = isinstance(net, TemporalNet)
+    temporal = bool(getattr(net, "reads_windows", False))
     info = {
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
         "train_data": train.name,
@@ -431,10 +544,15 @@ def _train(train, val, cfg, model_config, log, init=None):
     if x_val is not None:
         x_val, y_val = x_val.to(device), y_val.to(device)
         w_val = None if w_val is None else w_val.to(device)
+    opt_cls = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
     try:
-        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
+        opt = opt_cls(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     except (RuntimeError, TypeError):  # fused Adam unavailable on this build
-        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        opt = opt_cls(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    lr_now, since_lr = float(cfg.lr), 0
+    history["lr"] = []
+    augment = _PointAugment(cfg, encoder, gen, device) if cfg.model == "points" else None
+    j_train = torch.from_numpy(train.joints_m).to(device) if augment is not None and augment.active else None
     best_loss, best_mae, best_state, best_epoch, since_best = math.inf, float("nan"), None, -1, 0
     if init is not None and x_val is not None:  # fine-tuning keeps the start if no epoch beats it
         best_loss, best_mae = _evaluate_loss(net, x_val, y_val, 512, w_val)
@@ -468,11 +586,15 @@ def _train(train, val, cfg, model_config, log, init=None):
                 out_of_time = True
                 break
             done += 1
-            if idx.numel() < 2 and cfg.model in ("mars", "temporal"):
+            if idx.numel() < 2 and cfg.model in ("mars", "temporal", "points"):
                 continue  # batch norm needs two samples
             idx = idx.to(device)
             opt.zero_grad(set_to_none=True)
-            loss = torch.nn.functional.mse_loss(_forward(net, x_train, idx, w_train), y_train[idx])
+            if j_train is not None:
+                out, target = augment.forward(net, x_train, j_train, idx, w_train)
+            else:
+                out, target = _forward(net, x_train, idx, w_train), y_train[idx]
+            loss = torch.nn.functional.mse_loss(out, target)
             loss.backward()
             opt.step()
             total += float(loss.detach()) * idx.numel()
@@ -494,12 +616,18 @@ def _train(train, val, cfg, model_config, log, init=None):
         history["val_loss"].append(val_loss)
         history["val_mae_cm"].append(val_mae)
         history["epoch_s"].append(dt)
+        history["lr"].append(lr_now)
         improved = val_loss < best_loss or x_val is None
         if improved:
             best_loss, best_mae, best_epoch, since_best = val_loss, val_mae, epoch, 0
             best_state = copy.deepcopy(net.state_dict())
         else:
             since_best += 1
+        since_lr = 0 if improved else since_lr + 1
+        if cfg.schedule == "plateau" and since_lr >= cfg.plateau_epochs:
+            lr_now, since_lr = lr_now / 2, 0
+            for group in opt.param_groups:
+                group["lr"] = lr_now
         if log is not None:
             elapsed = time.perf_counter() - t_start
             log(f"epoch {epoch + 1:3d}/{int(cfg.epochs)}  train {train_loss:.4f}  val {val_loss:.4f}  "

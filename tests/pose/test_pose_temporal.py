@@ -299,7 +299,8 @@ def test_cli_pool_option_reaches_the_model(tmp_path, capsys, moving_recording):
     for option in ("--window", "--pool", "--newest-features", "--chunk-frames"):  # never ignored silently
         assert main(["pose", "train", "--data", str(rec), "--model", "mmpose", option, "2", "-o",
                      str(tmp_path / "x.pt")]) == 2
-        assert f"{option} applies to --model temporal only; this trains 'mmpose'" in capsys.readouterr().err
+        models = "temporal or points" if option in ("--window", "--chunk-frames") else "temporal"
+        assert f"{option} applies to --model {models} only; this trains 'mmpose'" in capsys.readouterr().err
     assert main(["pose", "train", "--data", str(rec), "--temporal", "gru", "-o", str(tmp_path / "x.pt")]) == 2
     assert "--temporal applies to --model temporal only" in capsys.readouterr().err
 

@@ -1,0 +1,123 @@
+"""The point-set model: its encoder, pooling, windows, augmentation, checkpoint and rolling-window use."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from fmcw.cli import main
+from pose.checkpoint import load_checkpoint, parameter_count, save_checkpoint
+from pose.data import Clouds, PoseDataset
+from pose.encode import PointEncoder, point_slots
+from pose.evaluate import pose_metrics
+from pose.model import PointNet, PointNetConfig, TemporalPredictor, config_dict
+from pose.train import TrainConfig, _PointAugment, train_model
+
+TINY = {"point_mlp": [16, 32], "frame_features": 32, "temporal_hidden": 32, "hidden": [32], "mlp_dropout": 0.0}
+
+
+def test_point_slots_keep_evenly_spaced_points_of_crowded_frames():
+    keep, frame, slot = point_slots([0, 3, 3, 13], 4)
+    assert frame.tolist() == [0, 0, 0, 2, 2, 2, 2]
+    assert slot.tolist() == [0, 1, 2, 0, 1, 2, 3]
+    kept_ranks = np.flatnonzero(keep[3:])  # the 10-point frame: ranks 0, 3, 5, 8 (ceil(k * 10 / 4))
+    assert kept_ranks.tolist() == [0, 3, 5, 8]
+
+
+def test_encoder_centres_scales_and_marks_points():
+    pts = [np.array([[0.0, 2.0, -1.0, 10.0, 0.5], [1.0, 3.0, 1.0, 20.0, -0.5]], np.float32),
+           np.zeros((0, 5), np.float32)]
+    ds = PoseDataset(Clouds.from_list(pts), np.zeros((2, 25, 3), np.float32))
+    enc = PointEncoder(max_points=3).fit(ds)
+    np.testing.assert_allclose(enc.centre_m, [0.5, 2.5, 0.0])
+    assert enc.scale_m == pytest.approx(1.0)  # half the largest side (z spans 2 m)
+    x = enc.encode(ds)
+    assert x.shape == (2, 3, 7)
+    np.testing.assert_allclose(x[0, :2, :3], [[-0.5, -0.5, -1.0], [0.5, 0.5, 1.0]])
+    assert x[0, :, 6].tolist() == [1, 1, 0] and not x[1].any()  # validity flag; an empty frame is all zeros
+    np.testing.assert_allclose(x[0, :2, 4], [0.0, 1.0])  # power to [0, 1]
+
+
+def test_pooling_ignores_empty_slots_and_point_order():
+    net = PointNet(PointNetConfig(**TINY)).eval()
+    rng = np.random.default_rng(0)
+    frame = np.zeros((1, 64, 7), np.float32)
+    frame[0, :5, :6] = rng.normal(size=(5, 6))
+    frame[0, :5, 6] = 1
+    shuffled = frame.copy()
+    shuffled[0, :5] = frame[0, [3, 1, 4, 0, 2]]
+    moved = np.zeros_like(frame)
+    moved[0, 20:25] = frame[0, :5]  # the same points in other slots
+    junk = frame.copy()
+    junk[0, 10:, :6] = 9.0  # features in empty slots are not read
+    with torch.no_grad():
+        outs = [net(torch.from_numpy(a)) for a in (frame, shuffled, moved, junk)]
+    for o in outs[1:]:
+        torch.testing.assert_close(o, outs[0])
+
+
+def test_trains_saves_and_runs_frame_by_frame(toy, tmp_path):
+    ds = toy(64)
+    cfg = TrainConfig(model="points", window=3, epochs=40, batch_size=8, lr=3e-3, seed=1, progress=False)
+    m = train_model(ds.take(range(48)), ds.take(range(48, 64)), cfg, model_config=TINY)
+    err = pose_metrics(m.predict(ds), ds.joints_m)["mae_cm_mean"]
+    base = pose_metrics(m.baseline(len(ds)), ds.joints_m)["mae_cm_mean"]
+    assert err < 0.5 * base
+    path = tmp_path / "p.pt"
+    save_checkpoint(path, m)
+    back = load_checkpoint(path)
+    assert parameter_count("points", config_dict(back.net)) == sum(p.numel() for p in back.net.parameters())
+    pred = back.predict(ds)
+    np.testing.assert_allclose(pred, m.predict(ds), atol=1e-6)
+    # the rolling window gives the same skeletons as the windows of the whole recording
+    live = TemporalPredictor(back)
+    c = ds.clouds
+    steps = [live.step_clouds(c.points[c.offsets[i]:c.offsets[i + 1]]) for i in range(6)]
+    windows = back.windows_for(ds.take(range(6)))
+    assert windows.shape == (6, 3)
+    np.testing.assert_allclose(np.array(steps), back.predict(ds.take(range(6))), atol=1e-5)
+
+
+def test_rotation_and_mirror_move_points_and_joints_together(toy):
+    ds = toy(8)
+    cfg = TrainConfig(model="points", augment_rotate_deg=90, augment_mirror=True, progress=False)
+    enc = PointEncoder().fit(ds)
+    aug = _PointAugment(cfg, enc, torch.Generator().manual_seed(0), "cpu")
+    x = torch.from_numpy(enc.encode(ds))
+    j = torch.from_numpy(ds.joints_m)
+    c, s, f = aug._draw(len(ds))
+    assert f.any() and (~f).any()
+    xa, ja = aug._points(x, c, s, f), aug._joints(j, c, s, f)
+    # every point keeps its distance to every joint (a rigid move of the whole scene)
+    for i in range(len(ds)):
+        n = int(x[i, :, 6].sum())
+        p0 = x[i, :n, :3] * enc.scale_m + torch.from_numpy(enc.centre_m)
+        p1 = xa[i, :n, :3] * enc.scale_m + torch.from_numpy(enc.centre_m)
+        torch.testing.assert_close(torch.cdist(p1, ja[i].float()).sort(dim=1).values,
+                                   torch.cdist(p0, j[i].float()).sort(dim=1).values, atol=1e-4, rtol=0)
+    from pose.skeleton import JOINT_NAMES
+
+    hl, hr = JOINT_NAMES.index("HandLeft"), JOINT_NAMES.index("HandRight")
+    k = int(torch.nonzero(f)[0])  # a mirrored frame with a zero turn: HandLeft takes HandRight's mirror image
+    torch.testing.assert_close(aug._joints(j[k:k + 1], torch.ones(1), torch.zeros(1), torch.ones(1, dtype=torch.bool))[0, hl, 0],
+                               2 * float(enc.centre_m[0]) - j[k, hr, 0], atol=1e-5, rtol=0)
+    with pytest.raises(Exception, match="point-set model"):
+        TrainConfig(model="mmpose", augment_drop=0.1)
+
+
+def test_cli_points_model_and_its_options(tmp_path, capsys, moving_recording):
+    rec = tmp_path / "rec.npz"
+    moving_recording(rec)
+    out = tmp_path / "p.pt"
+    assert main(["pose", "train", "--data", str(rec), "--model", "points", "--window", "4", "--epochs", "2",
+                 "--augment-rotate-deg", "10", "--augment-drop", "0.1", "--schedule", "plateau",
+                 "--optimizer", "adamw", "--weight-decay", "1e-4", "-o", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["epochs_run"] == 2
+    m = load_checkpoint(out)
+    assert m.kind == "points" and m.window == 4 and m.info["config"]["optimizer"] == "adamw"
+    assert main(["pose", "evaluate", str(out), "--data", str(rec), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_frames"] == 60
+    assert main(["pose", "train", "--data", str(rec), "--model", "mmpose", "--max-points", "32",
+                 "-o", str(tmp_path / "x.pt")]) == 2
+    assert "--max-points applies to --model points" in capsys.readouterr().err
