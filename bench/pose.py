@@ -206,18 +206,18 @@ def build_variant(name, net, example, compressed=None):
 
 
 def _temporal_latency(net, warmup: int, repeat: int) -> dict:
-    """Per-new-frame latency of a TemporalNet: rolling window (eager, int8) and whole-window recomputation."""
+    """Per-new-frame latency of a TemporalNet or PointNet: rolling window (eager, int8) and whole-window recomputation."""
     import torch
 
     from pose.model import TemporalPredictor, count_parameters
 
     net = net.eval()
     n = net.window
-    shape = (2, 3, net.config.image_size, net.config.image_size)
+    shape = tuple(net.frame_shape)
     gen = torch.Generator().manual_seed(1)
     frame = torch.rand(shape, generator=gen).numpy()
     window = torch.rand((1, n, *shape), generator=gen)
-    out = {"window": n, "temporal": net.config.temporal, "parameters": count_parameters(net)}
+    out = {"window": n, "temporal": getattr(net.config, "temporal", "point-set"), "parameters": count_parameters(net)}
     for name, optimise in (("rolling_eager", False), ("rolling_int8_torchscript", True)):
         live = TemporalPredictor(net, optimise=optimise)
         med, p99 = _time_batch1(live.step, frame, warmup, repeat)
@@ -238,7 +238,7 @@ def run(args) -> dict:
 
     import torch
 
-    from pose.model import MmPoseNet, TemporalConfig, TemporalNet
+    from pose.model import MmPoseNet, TemporalConfig, TemporalNet, WindowNet
 
     old = torch.get_num_threads()
     torch.set_num_threads(int(args.threads))
@@ -254,7 +254,7 @@ def run(args) -> dict:
 
             model = load_checkpoint(args.model)
             net = model.net
-            if isinstance(net, TemporalNet):  # the mm-Pose variants run on untrained weights then
+            if isinstance(net, WindowNet):  # temporal or point-set: the mm-Pose variants run on untrained weights then
                 temporal_net = temporal_net if temporal_net is not None else net
                 temporal_from = temporal_from or args.model
                 model, net = None, MmPoseNet()

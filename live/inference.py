@@ -56,9 +56,8 @@ def _is_compressed(net) -> bool:
 
 
 def _is_temporal(net) -> bool:
-    from pose.model import TemporalNet
-
-    return isinstance(net, TemporalNet)
+    """Whether ``net`` reads causal windows (the temporal model, a multi-frame point-set model): a rolling window."""
+    return bool(getattr(net, "reads_windows", False))
 
 
 def backends_for(net) -> tuple:

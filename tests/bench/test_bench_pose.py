@@ -69,3 +69,20 @@ def test_bench_pose_temporal_rolling_window(tmp_path):
     assert "per new frame" in bench_pose.format_result(r)
     r = bench_pose.run(p.parse_args(["--repeat", "2", "--warmup", "1", "--variants", "eager", "--no-temporal"]))
     assert r["temporal"] is None
+
+
+def test_bench_pose_times_a_point_set_model_per_new_frame(tmp_path):
+    import numpy as np
+
+    from pose.checkpoint import PoseModel, save_checkpoint
+    from pose.model import PointNet, PointNetConfig
+
+    net = PointNet(PointNetConfig(window=3, point_mlp=(8, 16), frame_features=16, temporal_hidden=16, hidden=(16,)))
+    path = tmp_path / "p.pt"
+    save_checkpoint(path, PoseModel(net, None, np.zeros((25, 3), np.float32), {}, {}))
+    p = argparse.ArgumentParser()
+    bench_pose.add_arguments(p)
+    r = bench_pose.run(p.parse_args(["--repeat", "3", "--warmup", "1", "--variants", "eager", "--model", str(path)]))
+    t = r["temporal"]
+    assert t["window"] == 3 and t["temporal"] == "point-set" and t["model"] == str(path)
+    assert t["rolling_eager_median_ms"] > 0 and 0 <= t["int8_torchscript_max_abs_diff_cm"] < 50

@@ -121,3 +121,15 @@ def test_cli_points_model_and_its_options(tmp_path, capsys, moving_recording):
     assert main(["pose", "train", "--data", str(rec), "--model", "mmpose", "--max-points", "32",
                  "-o", str(tmp_path / "x.pt")]) == 2
     assert "--max-points applies to --model points" in capsys.readouterr().err
+
+
+def test_live_runs_a_multi_frame_point_model_as_a_rolling_window():
+    from live.inference import RollingWindow, backends_for, build_backend
+
+    windowed = PointNet(PointNetConfig(window=3, **TINY)).eval()
+    single = PointNet(PointNetConfig(window=1, **TINY)).eval()
+    backend = build_backend("eager", windowed, windowed.frame_shape)
+    assert isinstance(backend, RollingWindow) and backend.window == 3
+    assert backend(np.zeros((2, 64, 7), np.float32)).shape == (2, 25, 3)
+    assert "eager" in backends_for(single)
+    assert build_backend("eager", single, single.frame_shape)(np.zeros((2, 64, 7), np.float32)).shape == (2, 25, 3)
