@@ -487,7 +487,7 @@ def _predict(args) -> int:
                     what=f"{args.points}: network input for {len(clouds)} frames")
         joints = np.zeros((len(clouds), 25, 3), np.float32)
         windows = None
-        if model.window > 1 or model.kind == "temporal":  # causal windows by timestamp (a gap starts a new run)
+        if model.reads_windows:  # causal windows by timestamp (a gap starts a new run)
             from .data.windows import window_indices_from_times
 
             windows = window_indices_from_times(stamps, model.window)
@@ -503,7 +503,7 @@ def _predict(args) -> int:
             joints[idx] = model.predict_inputs(x) if local is None else model.predict_windows(x, local)
         if windows is not None:
             runs = int(np.sum(windows[:, 0] == np.arange(len(clouds))))
-            print(f"temporal model: windows of {model.window} frames over {runs} runs (the first frames of a run "
+            print(f"{model.kind} model: windows of {model.window} frames over {runs} runs (the first frames of a run "
                   "repeat its earliest frame)", file=sys.stderr)
     with atomic_path(args.output, what="-o") as tmp:
         np.savez_compressed(tmp, joints_m=joints.astype(np.float32), frame_index=index, timestamp_s=stamps,

@@ -107,8 +107,10 @@ def test_rotation_and_mirror_move_points_and_joints_together(toy):
 
 
 def test_cli_points_model_and_its_options(tmp_path, capsys, moving_recording):
+    from fmcw.pointcloud import save_npz
+
     rec = tmp_path / "rec.npz"
-    moving_recording(rec)
+    clouds = moving_recording(rec)
     out = tmp_path / "p.pt"
     assert main(["pose", "train", "--data", str(rec), "--model", "points", "--window", "4", "--epochs", "2",
                  "--augment-rotate-deg", "10", "--augment-drop", "0.1", "--schedule", "plateau",
@@ -118,6 +120,12 @@ def test_cli_points_model_and_its_options(tmp_path, capsys, moving_recording):
     assert m.kind == "points" and m.window == 4 and m.info["config"]["optimizer"] == "adamw"
     assert main(["pose", "evaluate", str(out), "--data", str(rec), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["n_frames"] == 60
+    pts, sk = tmp_path / "pts.npz", tmp_path / "sk.npz"
+    save_npz(pts, clouds[:9])
+    assert main(["pose", "predict", str(out), str(pts), "-o", str(sk), "--device", "cpu"]) == 0
+    assert "windows of 4 frames" in capsys.readouterr().err
+    with np.load(sk) as z:
+        assert z["joints_m"].shape == (9, 25, 3) and np.isfinite(z["joints_m"]).all()
     assert main(["pose", "train", "--data", str(rec), "--model", "mmpose", "--max-points", "32",
                  "-o", str(tmp_path / "x.pt")]) == 2
     assert "--max-points applies to --model points" in capsys.readouterr().err
