@@ -214,11 +214,12 @@ def register(sub) -> None:
                           help="adam (weight decay as an L2 gradient term) or adamw (decoupled; default adam)")
     training.add_argument("--schedule", default=None, choices=("constant", "plateau"),
                           help="learning rate: constant, or halved after 2 epochs without a better validation "
-                               "loss (default constant); neither depends on --epochs")
+                               "loss (default constant; plateau for --model points); neither depends on --epochs")
     training.add_argument("--batch-size", type=int, default=None, help="training frames per batch (default 64)")
     training.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3)")
     training.add_argument("--weight-decay", type=float, default=None, help="Adam L2 penalty (default 0)")
-    training.add_argument("--patience", type=int, default=None, help="early stopping patience in epochs (default 6)")
+    training.add_argument("--patience", type=int, default=None,
+                          help="early stopping patience in epochs (default 6; 10 for --model points)")
     training.add_argument("--max-minutes", type=float, default=None, metavar="MIN",
                           help="wall-clock budget in minutes, checked between batches; a part of an epoch is "
                                "discarded, so `--epochs` = the epochs it ran gives the same model (default: none)")
@@ -284,6 +285,9 @@ def register(sub) -> None:
 _TEMPORAL_OPTIONS = ("window", "pool", "temporal", "newest_features", "chunk_frames")
 #: Options of ``pose train`` that only the point-set model reads (``--window`` and ``--chunk-frames`` too).
 _POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop")
+#: Training settings that differ by model when not given: the point-set model's measured best
+#: (a learning rate halved on plateaus, which needs the longer patience; pose/RESULTS_NLP.md).
+_MODEL_DEFAULTS = {"points": {"schedule": "plateau", "patience": 10}}
 #: Options that the temporal and the point-set models share.
 _WINDOW_OPTIONS = ("window", "chunk_frames")
 
@@ -305,6 +309,8 @@ def _train_settings(args) -> dict:
         out.update(_PAPER)
         epochs = given["epochs"] if given["epochs"] is not None else out["epochs"]
         out["patience"] = max(1, int(epochs))  # a fixed number of epochs, as the paper trains
+    for key, value in _MODEL_DEFAULTS.get(given["model"] or out["model"], {}).items():
+        out[key] = value  # the model's own best measured settings (pose/RESULTS_NLP.md), below explicit options
     out.update({k: v for k, v in given.items() if v is not None})
     for key in dict.fromkeys(_TEMPORAL_OPTIONS + _POINT_OPTIONS):  # a model's own options: refused for another
         value = getattr(args, key)

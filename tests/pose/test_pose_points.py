@@ -141,3 +141,22 @@ def test_live_runs_a_multi_frame_point_model_as_a_rolling_window():
     assert backend(np.zeros((2, 64, 7), np.float32)).shape == (2, 25, 3)
     assert "eager" in backends_for(single)
     assert build_backend("eager", single, single.frame_shape)(np.zeros((2, 64, 7), np.float32)).shape == (2, 25, 3)
+
+
+def test_point_model_defaults_are_its_measured_recipe():
+    import argparse
+
+    from pose.cli import _train_settings, register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+
+    def settings(*extra):
+        return _train_settings(parser.parse_args(["pose", "train", "--data", "x", "-o", "m.pt", *extra]))
+
+    s = settings("--model", "points")
+    assert (s["schedule"], s["patience"]) == ("plateau", 10)
+    s = settings("--model", "points", "--schedule", "constant", "--patience", "3")
+    assert (s["schedule"], s["patience"]) == ("constant", 3)
+    s = settings()
+    assert (s["model"], s["schedule"], s["patience"]) == ("mmpose", "constant", 6)
