@@ -128,7 +128,7 @@ class PoseModel:
         return self.net.target_mean.device
 
     def to(self, device) -> "PoseModel":
-        """Run the network on ``device`` (``"cpu"``, ``"cuda"``; see :func:`pose.device.resolve_device`); returns self."""
+        """Run the network on ``device`` (``"cpu"``, ``"cuda"``: :func:`pose.device.resolve_device`); returns self."""
         self.net.to(device)
         return self
 

@@ -163,7 +163,8 @@ def register(sub) -> None:
 
     import argparse
 
-    p = psub.add_parser("train", help="train a model on a dataset", formatter_class=argparse.RawDescriptionHelpFormatter,
+    p = psub.add_parser("train", help="train a model on a dataset",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
                         description="Train a pose model on a dataset; validation frames held out of it choose the "
                                     "kept epoch and stop training early.",
                         epilog=_TRAIN_EXAMPLE)
@@ -390,7 +391,8 @@ def _format_eval(s: dict, per_joint: bool) -> str:
                          s[f"mpjpe_cm{suffix}"], s.get(f"pck_cm{suffix}")))
         lines.append(row(f"mean pose, {n}", s[f"baseline_mae_cm{suffix}"], s[f"baseline_mae_cm{suffix}_mean"],
                          s[f"baseline_mpjpe_cm{suffix}"], s.get(f"baseline_pck_cm{suffix}")))
-    lines.append(f"beats the mean pose in every axis (17 joints): {'yes' if s['beats_baseline_every_axis_17'] else 'no'}")
+    beats = "yes" if s["beats_baseline_every_axis_17"] else "no"
+    lines.append(f"beats the mean pose in every axis (17 joints): {beats}")
     grid = s.get("grid")
     if grid:
         g = grid["model"]

@@ -545,7 +545,8 @@ class TemporalPredictor:
     def __init__(self, model, *, optimise: bool = False):
         net = getattr(model, "net", model)
         if not isinstance(net, WindowNet):
-            raise ParameterError(f"TemporalPredictor needs a temporal model or a point-set model, got {type(net).__name__}")
+            raise ParameterError("TemporalPredictor needs a temporal model or a point-set model, "
+                                 f"got {type(net).__name__}")
         self.net = net.eval()
         self.encoder = getattr(model, "encoder", None)
         self._frame_fn, self._window_fn = self.net.frame_features, self.net.from_features

@@ -100,8 +100,8 @@ def test_rotation_and_mirror_move_points_and_joints_together(toy):
 
     hl, hr = JOINT_NAMES.index("HandLeft"), JOINT_NAMES.index("HandRight")
     k = int(torch.nonzero(f)[0])  # a mirrored frame with a zero turn: HandLeft takes HandRight's mirror image
-    torch.testing.assert_close(aug._joints(j[k:k + 1], torch.ones(1), torch.zeros(1), torch.ones(1, dtype=torch.bool))[0, hl, 0],
-                               2 * float(enc.centre_m[0]) - j[k, hr, 0], atol=1e-5, rtol=0)
+    mirrored = aug._joints(j[k:k + 1], torch.ones(1), torch.zeros(1), torch.ones(1, dtype=torch.bool))
+    torch.testing.assert_close(mirrored[0, hl, 0], 2 * float(enc.centre_m[0]) - j[k, hr, 0], atol=1e-5, rtol=0)
     with pytest.raises(Exception, match="point-set model"):
         TrainConfig(model="mmpose", augment_drop=0.1)
 

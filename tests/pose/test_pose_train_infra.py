@@ -1,4 +1,5 @@
-"""Training infrastructure: the time budget inside an epoch, the reported best epoch, devices, threads, help, progress."""
+"""Training infrastructure: the time budget inside an epoch, the reported best epoch, devices, threads, help,
+progress, and what pose evaluate prints."""
 
 import json
 import types
