@@ -121,7 +121,7 @@ class TrainConfig:
         Point-set model: each training frame (its points and skeleton
         together) turned about the vertical through the encoder's centre by
         a uniform random angle in ``[-a, a]`` degrees, anew every batch (a
-        window's frames by one angle). 0: off.
+        window's frames by one angle, each window its own). 0: off.
     augment_mirror : bool
         Point-set model: half the training frames mirrored (x -> -x about the
         encoder's centre, left and right joints swapped). Off by default.
@@ -450,12 +450,16 @@ class _PointAugment:
             c, s, f = self._draw(idx.numel())
             xb = self._points(x[idx], c, s, f)
             return net.forward_standardised(xb), net.standardise(self._joints(joints_m[idx], c, s, f))
-        uniq, inv = torch.unique(windows[idx], return_inverse=True)
-        c, s, f = (v.expand(uniq.numel()) for v in self._draw(1))  # one move for the whole batch
-        frames = self._points(x[uniq], c, s, f)
-        n = idx.numel()
-        out = net.from_features(net.frame_features(frames)[inv])
-        return out, net.standardise(self._joints(joints_m[idx], c[:1].expand(n), s[:1].expand(n), f[:1].expand(n)))
+        # one move per window, its frames together. Not one for the whole batch: batch norm would take
+        # a move shared by every frame of the batch out of the features, and the target could not follow
+        # (that trained to worse than the mean pose). A frame read by two windows is moved once for each.
+        w = windows[idx]
+        b, n = w.shape
+        c, s, f = self._draw(b)
+        frames = self._points(x[w.reshape(-1)], c.repeat_interleave(n), s.repeat_interleave(n),
+                              f.repeat_interleave(n))
+        out = net.from_features(net.frame_features(frames).reshape(b, n, -1))
+        return out, net.standardise(self._joints(joints_m[idx], c, s, f))
 
 
 def _widen_bounds(encoder, shift_m: float) -> None:

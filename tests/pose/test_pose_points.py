@@ -160,3 +160,24 @@ def test_point_model_defaults_are_its_measured_recipe():
     assert (s["schedule"], s["patience"]) == ("constant", 3)
     s = settings()
     assert (s["model"], s["schedule"], s["patience"]) == ("mmpose", "constant", 6)
+
+
+def test_windowed_augmentation_moves_each_window_on_its_own(toy):
+    # one move shared by a whole batch is invisible after batch norm: each window must get its own
+    ds = toy(40)
+    ds.sequence = np.zeros(len(ds), np.int64)
+    ds.timestamp_s = np.arange(len(ds)) * 0.05
+    cfg = TrainConfig(model="points", window=3, augment_mirror=True, progress=False)
+    enc = PointEncoder().fit(ds)
+    net = PointNet(PointNetConfig(window=3, **TINY)).train()
+    net.set_target_stats(ds.joints_m.mean(0), ds.joints_m.std(0) + 1e-3)
+    aug = _PointAugment(cfg, enc, torch.Generator().manual_seed(0), "cpu")
+    from pose.data.windows import window_indices
+
+    x, j = torch.from_numpy(enc.encode(ds)), torch.from_numpy(ds.joints_m)
+    w = torch.from_numpy(window_indices(ds, 3))
+    idx = torch.arange(8, 24)
+    out, target = aug.forward(net, x, j, idx, w)
+    assert out.shape == target.shape == (16, 75)
+    moved = ~torch.isclose(target, net.standardise(j[idx])).all(dim=1)
+    assert moved.any() and (~moved).any()
