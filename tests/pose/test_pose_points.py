@@ -181,3 +181,22 @@ def test_windowed_augmentation_moves_each_window_on_its_own(toy):
     assert out.shape == target.shape == (16, 75)
     moved = ~torch.isclose(target, net.standardise(j[idx])).all(dim=1)
     assert moved.any() and (~moved).any()
+
+
+def test_a_crafted_point_model_file_is_refused(toy, tmp_path):
+    from pose.errors import CheckpointError
+
+    ds = toy(16)
+    m = train_model(ds, None, TrainConfig(model="points", epochs=1, batch_size=8, progress=False), model_config=TINY)
+    path = tmp_path / "p.pt"
+    save_checkpoint(path, m)
+    for edit, match in ((lambda d: d["model"]["config"].update(in_features=8), "in_features"),
+                        (lambda d: d["model"]["config"].update(point_mlp=[]), "point_mlp"),
+                        (lambda d: d["encoder"].update(max_points=32), "max_points"),
+                        (lambda d: d["encoder"]["bounds"].pop("z_m"), "z_m")):
+        d = torch.load(path, weights_only=True)
+        edit(d)
+        bad = tmp_path / "bad.pt"
+        torch.save(d, bad)
+        with pytest.raises(CheckpointError, match=match):
+            load_checkpoint(bad)

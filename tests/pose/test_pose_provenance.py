@@ -179,4 +179,4 @@ def test_crafted_checkpoints_are_checkpoint_errors(tmp_path, name, edit, match):
 
 
 def test_models_registry_is_covered():
-    assert set(MODELS) == {"mmpose", "mars", "mean", "temporal"}  # parameter_count knows every kind
+    assert set(MODELS) == {"mmpose", "mars", "mean", "temporal", "points"}  # parameter_count knows every kind
