@@ -29,7 +29,8 @@ _SPLIT_CHOICES = ("time", "subject", "sequence")
 _TRAIN_EXAMPLE = """example:
   fmcw pose train --data mmpose-nlp --parts fit -o nlp.pt
   fmcw pose evaluate nlp.pt --data mmpose-nlp --parts holdout --align centroid
-  fmcw pose train --data mmpose-nlp --parts fit --model temporal --window 10 --max-minutes 45 -o nlp_t.pt
+  fmcw pose train --data mmpose-nlp --parts fit --model points --window 10 --max-minutes 45 -o nlp_p10.pt
+  (the point-set model over 10 frames: the most accurate measured, pose/RESULTS_NLP.md)
 """
 
 
