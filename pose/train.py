@@ -25,15 +25,20 @@ import torch
 
 from .checkpoint import PoseModel
 from .data.dataset import PoseDataset
-from .encode import ImageEncoder, MarsEncoder
+from .encode import ImageEncoder, MarsEncoder, PointEncoder
+from .device import resolve_device
 from .errors import ParameterError
 from .data.windows import time_order, window_indices
-from .model import MODELS, TEMPORAL_KINDS, TemporalConfig, TemporalNet, build_model, model_kind
+from .model import MODELS, TEMPORAL_KINDS, TemporalConfig, build_model, model_kind
+from .skeleton import LEFT_JOINTS, RIGHT_JOINTS
 
 __all__ = ["TrainConfig", "train_model", "encoder_for", "training_provenance", "target_stats", "TARGET_SCALINGS"]
 
 #: How targets are normalised for the loss (see :class:`TrainConfig`).
 TARGET_SCALINGS = ("standard", "unit")
+#: Optimisers and learning-rate schedules of :class:`TrainConfig`.
+OPTIMIZERS = ("adam", "adamw")
+SCHEDULES = ("constant", "plateau")
 
 
 @dataclass
@@ -66,12 +71,22 @@ class TrainConfig:
         (``(0, 1)``: min and max).
     threads : int or None
         ``torch.set_num_threads`` during training (None leaves it).
+    device : {"cpu", "cuda", "auto"}
+        Where the network trains (:func:`pose.device.resolve_device`); the
+        model returned is on the CPU either way.
     max_minutes : float or None
-        Stop after the epoch that crosses this wall-clock budget.
+        Wall-clock budget, checked between batches: training stops at the
+        first batch boundary past it. A partly run epoch is discarded (its
+        weights are not kept and it is not in the history), so the model is
+        the one ``epochs = epochs_run`` gives (``info["discarded_batches"]``
+        counts the batches thrown away); if no epoch completed, the partly
+        trained network is kept and ``info["partial_epoch_batches"]`` says
+        how many batches it saw.
     progress : bool
-        tqdm progress bar on stderr.
-    window : int
-        Temporal model: frames per window (the newest and the ones before it).
+        tqdm progress bar on stderr, inside an epoch (only when stderr is a terminal).
+    window : int or None
+        Temporal and point-set models: frames per window (the newest and the
+        ones before it); None: 10 for the temporal model, 1 for the point-set one.
     temporal : {"conv", "gru"}
         Temporal model: how the window's per-frame features are combined.
     pool : int
@@ -92,6 +107,27 @@ class TrainConfig:
         ``"standard"``: targets z-scored per coordinate (the toolkit's
         default); ``"unit"``: scaled to [0, 1] over the training joints'
         extent per axis, the same range for every joint (the paper's).
+    max_points : int
+        Point-set model: points kept a frame (:class:`pose.encode.PointEncoder`).
+    optimizer : {"adam", "adamw"}
+        Adam with ``weight_decay`` as an L2 penalty in the gradient, or AdamW
+        (decoupled weight decay).
+    schedule : {"constant", "plateau"}
+        Learning rate: constant, or halved after ``plateau_epochs`` epochs
+        without a better validation loss. Neither depends on ``epochs``, so
+        a run cut short (by ``max_minutes``) is reproduced by ``epochs``.
+    plateau_epochs : int
+    augment_rotate_deg : float
+        Point-set model: each training frame (its points and skeleton
+        together) turned about the vertical through the encoder's centre by
+        a uniform random angle in ``[-a, a]`` degrees, anew every batch (a
+        window's frames by one angle, each window its own). 0: off.
+    augment_mirror : bool
+        Point-set model: half the training frames mirrored (x -> -x about the
+        encoder's centre, left and right joints swapped). Off by default.
+    augment_drop : float
+        Point-set model: each point of a training frame left out with this
+        probability, anew every batch. 0: off.
     augment_shift_m : float
         Translation augmentation: every epoch each training frame (its
         clouds and skeleton together) is moved by a fresh uniform random
@@ -111,26 +147,49 @@ class TrainConfig:
     image_size: int = 16
     quantiles: tuple = (0.0, 1.0)
     threads: int | None = 1
+    device: str = "cpu"
     max_minutes: float | None = None
     progress: bool = True
     third: str = "power"
     augment_shift_m: float = 0.0
-    window: int = 10
+    window: int | None = None
     temporal: str = "conv"
     pool: int = 2
     newest_features: int = 0
     chunk_frames: int = 4
     target_scaling: str = "standard"
+    max_points: int = 64
+    optimizer: str = "adam"
+    schedule: str = "constant"
+    plateau_epochs: int = 2
+    augment_rotate_deg: float = 0.0
+    augment_mirror: bool = False
+    augment_drop: float = 0.0
 
     def __post_init__(self):
+        if self.window is None:  # the model's own default
+            self.window = 10 if self.model == "temporal" else 1
         if self.model not in MODELS:
             raise ParameterError(f"model = {self.model!r} is unknown; allowed: {sorted(MODELS)}")
         if self.target_scaling not in TARGET_SCALINGS:
             raise ParameterError(f"target_scaling = {self.target_scaling!r} is unknown; allowed: {TARGET_SCALINGS}")
         if self.temporal not in TEMPORAL_KINDS:
             raise ParameterError(f"temporal = {self.temporal!r} is unknown; allowed: {TEMPORAL_KINDS}")
+        if self.optimizer not in OPTIMIZERS:
+            raise ParameterError(f"optimizer = {self.optimizer!r} is unknown; allowed: {OPTIMIZERS}")
+        if self.schedule not in SCHEDULES:
+            raise ParameterError(f"schedule = {self.schedule!r} is unknown; allowed: {SCHEDULES}")
+        if not (0.0 <= float(self.augment_drop) < 1.0):
+            raise ParameterError(f"augment_drop = {self.augment_drop!r} is outside the allowed range [0, 1)")
+        if not (0.0 <= float(self.augment_rotate_deg) <= 180.0):
+            raise ParameterError(f"augment_rotate_deg = {self.augment_rotate_deg!r} is outside the allowed "
+                                 "range [0, 180]")
+        if self.model != "points" and (self.augment_drop or self.augment_rotate_deg or self.augment_mirror):
+            raise ParameterError("rotation, mirror and point-dropout augmentation are for the point-set model "
+                                 f"(model='points'); this trains {self.model!r}")
         for name, low in (("epochs", 0), ("batch_size", 1), ("patience", 1), ("image_size", 1), ("window", 1),
-                          ("chunk_frames", 1), ("pool", 1), ("newest_features", 0)):
+                          ("chunk_frames", 1), ("pool", 1), ("newest_features", 0), ("max_points", 1),
+                          ("plateau_epochs", 1)):
             if int(getattr(self, name)) < low:
                 raise ParameterError(f"{name} = {getattr(self, name)!r} must be >= {low}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
@@ -145,6 +204,8 @@ def encoder_for(config: TrainConfig):
         return ImageEncoder(size=config.image_size, order=config.order, third=config.third)
     if config.model == "mars":
         return MarsEncoder()
+    if config.model == "points":
+        return PointEncoder(max_points=config.max_points)
     return None
 
 
@@ -232,7 +293,12 @@ def _progress(iterable, total, desc, enabled):
         from tqdm.auto import tqdm
     except ImportError:  # pragma: no cover - tqdm is a dependency
         return iterable
-    return tqdm(iterable, total=total, desc=desc, leave=False, file=sys.stderr, disable=not sys.stderr.isatty())
+    return tqdm(iterable, total=total, desc=desc, leave=False, file=sys.stderr, disable=not _on_terminal())
+
+
+def _on_terminal() -> bool:
+    """Whether stderr is a terminal (the progress bar is drawn only there)."""
+    return bool(getattr(sys.stderr, "isatty", lambda: False)())
 
 
 def target_stats(joints_m: np.ndarray, scaling: str = "standard"):
@@ -275,12 +341,13 @@ def _forward(net, x, idx, windows):
 
 @torch.no_grad()
 def _evaluate_loss(net, x, y_std, batch_size, windows=None):
+    """``(loss, mae_cm)``: standardised MSE and MAE in cm over every coordinate of the frames of ``x``."""
     net.eval()
     total, n = 0.0, 0
     abs_err = 0.0
     for s in range(0, x.shape[0], batch_size):
         yb = y_std[s : s + batch_size]
-        out = _forward(net, x, torch.arange(s, s + yb.shape[0]), windows)
+        out = _forward(net, x, torch.arange(s, s + yb.shape[0], device=x.device), windows)
         total += float(((out - yb) ** 2).sum())
         abs_err += float(((out - yb).abs() * net.target_scale).sum())
         n += yb.numel()
@@ -310,9 +377,12 @@ def train_model(train: PoseDataset, val: PoseDataset | None = None, config: Trai
     Returns
     -------
     PoseModel
-        Best-validation network, fitted encoder, training mean pose;
-        ``history`` holds per-epoch ``train_loss``, ``val_loss``
-        (standardised MSE), ``val_mae_cm`` and ``epoch_s``.
+        Best-validation network (on the CPU), fitted encoder, training mean
+        pose; ``history`` holds per-epoch ``train_loss``, ``val_loss``
+        (standardised MSE), ``val_mae_cm`` and ``epoch_s``; ``info`` has
+        ``best_epoch`` (1-based; 0: the start of a fine-tuning was kept),
+        ``best_val_loss`` and ``best_val_mae_cm``, the kept weights' values,
+        which are that epoch's entries in ``history``.
     """
     cfg = config or TrainConfig()
     if len(train) == 0:
@@ -325,6 +395,71 @@ def train_model(train: PoseDataset, val: PoseDataset | None = None, config: Trai
     finally:
         if cfg.threads:
             torch.set_num_threads(old_threads)
+
+
+class _PointAugment:
+    """Rotation about the vertical, mirroring and point dropout of point-set training batches (on the device).
+
+    The encoded coordinates are ``(p - centre) / scale`` with one scale for
+    every axis, so turning or mirroring them about the origin turns or
+    mirrors the points about the encoder's centre; the joints (metres) are
+    moved the same way about the same centre. Draws come from the training
+    generator: a seeded run repeats.
+    """
+
+    def __init__(self, cfg, encoder, gen, device):
+        self.angle = math.radians(float(cfg.augment_rotate_deg))
+        self.mirror = bool(cfg.augment_mirror)
+        self.drop = float(cfg.augment_drop)
+        self.active = bool(self.angle or self.mirror or self.drop)
+        self.gen, self.device = gen, device
+        if self.active:
+            self.centre = torch.as_tensor(encoder.centre_m, dtype=torch.float32, device=device)
+            swap = np.arange(25)
+            swap[list(LEFT_JOINTS)], swap[list(RIGHT_JOINTS)] = list(RIGHT_JOINTS), list(LEFT_JOINTS)
+            self.swap = torch.as_tensor(swap, device=device)
+
+    def _draw(self, n):
+        """``(cos, sin, mirrored)`` per sample, ``(n,)`` each."""
+        theta = (2 * torch.rand(n, generator=self.gen) - 1) * self.angle
+        flip = torch.rand(n, generator=self.gen) < 0.5 if self.mirror else torch.zeros(n, dtype=torch.bool)
+        return theta.cos().to(self.device), theta.sin().to(self.device), flip.to(self.device)
+
+    def _points(self, x, c, s, f):
+        """Frames ``(m, P, F)`` moved by per-frame ``c, s, f``; points dropped."""
+        x = x.clone()
+        px = torch.where(f[:, None], -x[..., 0], x[..., 0])
+        py = x[..., 1]
+        x[..., 0], x[..., 1] = c[:, None] * px - s[:, None] * py, s[:, None] * px + c[:, None] * py
+        if self.drop:
+            keep = (torch.rand(x.shape[:2], generator=self.gen) >= self.drop).to(self.device)
+            x = x * keep[..., None]
+        return x
+
+    def _joints(self, j, c, s, f):
+        """Skeletons ``(m, 25, 3)`` metres moved like their points."""
+        j = j - self.centre
+        j = torch.where(f[:, None, None], j[:, self.swap] * torch.tensor([-1.0, 1.0, 1.0], device=j.device), j)
+        jx, jy = j[..., 0], j[..., 1]
+        j = torch.stack([c[:, None] * jx - s[:, None] * jy, s[:, None] * jx + c[:, None] * jy, j[..., 2]], dim=-1)
+        return j + self.centre
+
+    def forward(self, net, x, joints_m, idx, windows):
+        """``(standardised output, standardised target)`` of the augmented batch ``idx``."""
+        if windows is None:
+            c, s, f = self._draw(idx.numel())
+            xb = self._points(x[idx], c, s, f)
+            return net.forward_standardised(xb), net.standardise(self._joints(joints_m[idx], c, s, f))
+        # one move per window, its frames together. Not one for the whole batch: batch norm would take
+        # a move shared by every frame of the batch out of the features, and the target could not follow
+        # (that trained to worse than the mean pose). A frame read by two windows is moved once for each.
+        w = windows[idx]
+        b, n = w.shape
+        c, s, f = self._draw(b)
+        frames = self._points(x[w.reshape(-1)], c.repeat_interleave(n), s.repeat_interleave(n),
+                              f.repeat_interleave(n))
+        out = net.from_features(net.frame_features(frames).reshape(b, n, -1))
+        return out, net.standardise(self._joints(joints_m[idx], c, s, f))
 
 
 def _widen_bounds(encoder, shift_m: float) -> None:
@@ -357,10 +492,12 @@ def _train(train, val, cfg, model_config, log, init=None):
         if cfg.model == "temporal" and model_config is None:
             model_config = TemporalConfig(window=int(cfg.window), temporal=cfg.temporal, image_size=cfg.image_size,
                                           pool=int(cfg.pool), newest_features=int(cfg.newest_features))
+        if cfg.model == "points" and (model_config is None or isinstance(model_config, dict)):
+            model_config = {"window": int(cfg.window), "max_points": int(cfg.max_points), **(model_config or {})}
         net = build_model(cfg.model, model_config)
         net.set_target_stats(offset, scale)
         encoder = encoder_for(cfg)
-    temporal = isinstance(net, TemporalNet)
+    temporal = bool(getattr(net, "reads_windows", False))
     info = {
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
         "train_data": train.name,
@@ -403,15 +540,30 @@ def _train(train, val, cfg, model_config, log, init=None):
                           "train_runs": int(np.sum(w_train[:, 0].numpy() == np.arange(len(train)))),
                           "val_runs": 0 if w_val is None else int(np.sum(w_val[:, 0].numpy() == np.arange(len(val))))}
 
+    device = resolve_device(cfg.device)
+    info["device"] = device
+    net = net.to(device)
+    x_train, y_train = x_train.to(device), y_train.to(device)
+    w_train = None if w_train is None else w_train.to(device)
+    if x_val is not None:
+        x_val, y_val = x_val.to(device), y_val.to(device)
+        w_val = None if w_val is None else w_val.to(device)
+    opt_cls = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
     try:
-        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
+        opt = opt_cls(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     except (RuntimeError, TypeError):  # fused Adam unavailable on this build
-        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    best_loss, best_state, best_epoch, since_best = math.inf, None, -1, 0
+        opt = opt_cls(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    lr_now, since_lr = float(cfg.lr), 0
+    history["lr"] = []
+    augment = _PointAugment(cfg, encoder, gen, device) if cfg.model == "points" else None
+    j_train = torch.from_numpy(train.joints_m).to(device) if augment is not None and augment.active else None
+    best_loss, best_mae, best_state, best_epoch, since_best = math.inf, float("nan"), None, -1, 0
     if init is not None and x_val is not None:  # fine-tuning keeps the start if no epoch beats it
-        best_loss, _ = _evaluate_loss(net, x_val, y_val, 512, w_val)
+        best_loss, best_mae = _evaluate_loss(net, x_val, y_val, 512, w_val)
         best_state = copy.deepcopy(net.state_dict())
-    stopped_early = False
+    stopped_early = out_of_time = False
+    deadline = None if cfg.max_minutes is None else t_start + 60.0 * float(cfg.max_minutes)
+    partial_batches = 0
     aug_rng = np.random.default_rng(cfg.seed)
     n = x_train.shape[0]
     n_batches = math.ceil(n / cfg.batch_size)
@@ -424,23 +576,40 @@ def _train(train, val, cfg, model_config, log, init=None):
                 _, first = np.unique(train.sequence, return_index=True)
                 offsets = offsets[first][np.unique(train.sequence, return_inverse=True)[1].reshape(-1)]
             moved = train.translated(offsets)
-            x_train = torch.from_numpy(encoder.encode(moved))
-            y_train = net.standardise(torch.from_numpy(moved.joints_m)).detach()
+            x_train = torch.from_numpy(encoder.encode(moved)).to(device)
+            y_train = net.standardise(torch.from_numpy(moved.joints_m).to(device)).detach()
         net.train()
         if temporal:
             batches = _temporal_batches(order_train, int(cfg.chunk_frames), cfg.batch_size, gen)
         else:
             perm = torch.randperm(n, generator=gen)
             batches = [perm[b * cfg.batch_size : (b + 1) * cfg.batch_size] for b in range(n_batches)]
-        total = 0.0
+        total, done = 0.0, 0
         for idx in _progress(batches, len(batches), f"epoch {epoch + 1}/{cfg.epochs}", cfg.progress):
-            if idx.numel() < 2 and cfg.model in ("mars", "temporal"):
+            if deadline is not None and time.perf_counter() > deadline:
+                out_of_time = True
+                break
+            done += 1
+            if idx.numel() < 2 and cfg.model in ("mars", "temporal", "points"):
                 continue  # batch norm needs two samples
+            idx = idx.to(device)
             opt.zero_grad(set_to_none=True)
-            loss = torch.nn.functional.mse_loss(_forward(net, x_train, idx, w_train), y_train[idx])
+            if j_train is not None:
+                out, target = augment.forward(net, x_train, j_train, idx, w_train)
+            else:
+                out, target = _forward(net, x_train, idx, w_train), y_train[idx]
+            loss = torch.nn.functional.mse_loss(out, target)
             loss.backward()
             opt.step()
             total += float(loss.detach()) * idx.numel()
+        if out_of_time:  # a part of an epoch: not kept (the model is the one `epochs = epochs_run` gives)
+            partial_batches = done
+            if log is not None:
+                log(f"epoch {epoch + 1:3d}  stopped after {done} of {len(batches)} batches: the "
+                    f"{cfg.max_minutes:g}-minute budget is spent; this part of an epoch is "
+                    + ("discarded" if epoch > 0 or best_state is not None else
+                       "kept, as no epoch completed (the model is barely trained)"))
+            break
         train_loss = total / n
         if x_val is not None:
             val_loss, val_mae = _evaluate_loss(net, x_val, y_val, 512, w_val)
@@ -451,23 +620,35 @@ def _train(train, val, cfg, model_config, log, init=None):
         history["val_loss"].append(val_loss)
         history["val_mae_cm"].append(val_mae)
         history["epoch_s"].append(dt)
+        history["lr"].append(lr_now)
         improved = val_loss < best_loss or x_val is None
         if improved:
-            best_loss, best_epoch, since_best = val_loss, epoch, 0
+            best_loss, best_mae, best_epoch, since_best = val_loss, val_mae, epoch, 0
             best_state = copy.deepcopy(net.state_dict())
         else:
             since_best += 1
+        since_lr = 0 if improved else since_lr + 1
+        if cfg.schedule == "plateau" and since_lr >= cfg.plateau_epochs:
+            lr_now, since_lr = lr_now / 2, 0
+            for group in opt.param_groups:
+                group["lr"] = lr_now
         if log is not None:
-            log(f"epoch {epoch + 1:3d}  train {train_loss:.4f}  val {val_loss:.4f}  val MAE {val_mae:.2f} cm"
-                f"  {dt:.1f} s{'  *' if improved else ''}")
+            elapsed = time.perf_counter() - t_start
+            log(f"epoch {epoch + 1:3d}/{int(cfg.epochs)}  train {train_loss:.4f}  val {val_loss:.4f}  "
+                f"val MAE {val_mae:.2f} cm  {dt:.1f} s (total {elapsed / 60:.1f} min)"
+                f"{'  * best' if improved else f'  (best {best_epoch + 1}: {best_mae:.2f} cm)'}")
         if x_val is not None and since_best >= cfg.patience:
             stopped_early = True
             break
-        if cfg.max_minutes is not None and time.perf_counter() - t_start > 60.0 * cfg.max_minutes:
+        if deadline is not None and time.perf_counter() > deadline:
+            out_of_time = True
             break
     if best_state is not None:
         net.load_state_dict(best_state)
-    net.eval()
+    net = net.cpu().eval()
     info.update(best_epoch=best_epoch + 1, epochs_run=len(history["train_loss"]), stopped_early=stopped_early,
-                best_val_loss=best_loss, train_s=time.perf_counter() - t_start)
+                stopped_on_budget=out_of_time, best_val_loss=best_loss, best_val_mae_cm=best_mae,
+                train_s=time.perf_counter() - t_start)
+    if partial_batches:  # the budget ended inside an epoch
+        info["partial_epoch_batches" if best_state is None else "discarded_batches"] = partial_batches
     return PoseModel(net, encoder, mean_pose, history, info)
