@@ -51,6 +51,10 @@ __all__ = ["register"]
 SOURCES = ("sim", "emulated-board", "emulated-dca1000", "board", "dca1000")
 
 
+#: The encoders whose models fmcw live runs: both take the two radars' clouds of one frame (encode_clouds).
+LIVE_ENCODERS = ("mmpose-image", "point-set")
+
+
 def register(sub) -> None:
     from fmcw.cli.options import add_cfg_override_option, add_overwrite_option
     from fmcw.pointcloud import POWER_FIELDS
@@ -295,8 +299,9 @@ def _handler(args) -> int:
         check_output_folder(args.record, overwrite=args.overwrite, option="--record")
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     model = load_checkpoint(args.model)
-    if model.encoder is None or model.encoder.kind != "mmpose-image":
-        raise ParameterError(f"--model {args.model}: fmcw live needs a two-radar mm-Pose image model")
+    if model.encoder is None or model.encoder.kind not in LIVE_ENCODERS:
+        raise ParameterError(f"--model {args.model}: fmcw live needs a two-radar mm-Pose image model or a "
+                             "point-set model")
     if args.tracks:  # each person's skeleton from their own frames: no rolling window shared by the people
         from pose.people import check_single_frame_model
 

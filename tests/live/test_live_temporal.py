@@ -110,3 +110,46 @@ def test_bench_e2e_times_the_temporal_model(small_cfg, tiny_model_path, temporal
     assert measure(str(cfg), str(tiny_model_path), no_temporal=True, **kw)["temporal"] is None
     with pytest.raises(ValueError, match="not a temporal"):
         measure(str(cfg), str(tiny_model_path), temporal_model=str(tiny_model_path), **kw)
+
+
+@pytest.mark.parametrize("window", [1, 3])
+def test_cli_live_runs_a_point_set_model(tmp_path, window):
+    """``fmcw live`` takes a point-set model (issue 20's --model points), one frame or a causal window: the live
+    skeletons equal the model's own on the same replayed points, frame by frame."""
+    import torch
+
+    from pose.checkpoint import PoseModel, save_checkpoint
+    from pose.data import Clouds, PoseDataset
+    from pose.encode import PointEncoder
+    from pose.model import PointNet, PointNetConfig, TemporalPredictor
+
+    clouds = [PointCloud.from_fields(k, 0.05 * k, x_m=[0.1 * np.sin(k), -0.2], y_m=[3.0, 3.1 + 0.01 * k],
+                                     z_m=[1.0, 0.5], velocity_mps=[0.1, -0.1]) for k in range(12)]
+    save_npz(tmp_path / "r1.npz", clouds)
+    torch.manual_seed(window)
+    net = PointNet(PointNetConfig(window=window, max_points=8, point_mlp=(8, 16), frame_features=16,
+                                  temporal_hidden=16, hidden=(16,))).eval()
+    mean = np.zeros((25, 3), np.float32)
+    mean[:, 1], mean[:, 2] = 3.0, np.linspace(0.1, 1.7, 25)
+    net.set_target_stats(torch.from_numpy(mean.reshape(-1)), torch.full((75,), 0.3))
+    pts = np.array([[-1.0, 0.0, -1.0, -2.0, 0.0], [1.0, 6.0, 3.0, 2.0, 80.0]], np.float32)
+    enc = PointEncoder(max_points=8).fit(PoseDataset(Clouds.from_list([pts]), np.zeros((1, 25, 3), np.float32)))
+    save_checkpoint(tmp_path / "points.pt", PoseModel(net, enc, mean, info={"two_radar": True}))
+    r = _fmcw("live", "--model", str(tmp_path / "points.pt"), "--replay", str(tmp_path / "r1.npz"), "--replay-r2",
+              str(tmp_path / "r1.npz"), "--speed", "2", "--queue-frames", "64", "--no-web", "--json", "--quiet",
+              "--backend", "eager", "--record", str(tmp_path / "rec"))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["skeletons"] == 12
+    with np.load(tmp_path / "rec" / "skeletons_00000.npz") as z:
+        live = z["joints_m"]
+    # offline: the same clouds (R-1 and, as R-2, the same file) through the encoder and the model, frame by frame
+    def xyzp(c):
+        return np.stack([c.points["x_m"], c.points["y_m"], c.points["z_m"], c.points["velocity_mps"],
+                         np.zeros(len(c), np.float32)], axis=1).astype(np.float32)
+
+    step = TemporalPredictor(net) if window > 1 else None
+    for k, c in enumerate(clouds):
+        x = enc.encode_clouds(Clouds.from_list([xyzp(c)]), Clouds.from_list([xyzp(c)]))
+        with torch.no_grad():
+            want = step.step(x[0]) if step is not None else net(torch.from_numpy(x)).numpy().reshape(25, 3)
+        np.testing.assert_allclose(live[k], np.asarray(want).reshape(25, 3), atol=1e-4)
