@@ -59,7 +59,7 @@ demo: $(STAMP)
 		--tracks $(DEMO)/crowd_tracks.npz --truth $(DEMO)/crowd/skeleton.npz -o $(DEMO)/crowd_skeletons.npz
 	$(FMCW) data path mars >/dev/null 2>&1 || $(FMCW) data fetch mars
 	$(FMCW) pose train --data mars --parts validate --epochs 5 --seed 0 -o $(DEMO)/mmpose_mars.pt
-	$(FMCW) pose evaluate $(DEMO)/mmpose_mars.pt --data mars --parts test --figures $(DEMO)/figures --json
+	$(FMCW) pose evaluate $(DEMO)/mmpose_mars.pt --data mars --parts test --figures $(DEMO)/figures --overwrite --json
 	@echo "demo: 10 s live run (two emulated radars, the model trained above); open the address below to watch"
 	$(FMCW) live --model $(DEMO)/mmpose_sim.pt --source sim --duration-s 10 --port 8765 --record $(DEMO)/live --overwrite
 	@echo "demo: outputs in $(DEMO)/"

@@ -236,7 +236,11 @@ def register(sub) -> None:
 
     p.add_argument("--align", default="none", choices=sorted(ALIGNMENTS),
                    help="alignment before scoring (default none: absolute positions)")
-    p.add_argument("--figures", default=None, help="folder for PNG figures")
+    p.add_argument("--figures", default=None, help="folder for PNG figures (one that holds files already needs "
+                                                     "--overwrite)")
+    from fmcw.cli.options import add_overwrite_option
+
+    add_overwrite_option(p, "--figures")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--per-joint", action="store_true", help="also print the per-joint table")
     _add_device_args(p)
@@ -418,9 +422,13 @@ def _format_eval(s: dict, per_joint: bool) -> str:
 
 
 def _evaluate(args) -> int:
+    from fmcw.atomicio import check_output_folder
+
     from .checkpoint import load_checkpoint
     from .evaluate import evaluate_model
 
+    if args.figures:  # refused before any work: an earlier run's figures are not replaced by accident
+        check_output_folder(args.figures, overwrite=args.overwrite, option="--figures")
     model = _model_on_device(args, load_checkpoint(args.model))
     ds = _load(args)
     summary, arrays = evaluate_model(model, ds, align_name=args.align)

@@ -29,6 +29,16 @@ def test_train_evaluate_predict(tmp_path, capsys, moving_recording):
     assert names == {"loss_curves.png", "mae_per_joint.png", "skeletons.png", "euclid_vs_baseline.png",
                      "error_cdf.png"}
     assert all((figs / n).stat().st_size > 1000 for n in names)
+    # a second run into the same folder is refused (nothing replaced) unless --overwrite says so
+    before = {n: (figs / n).stat().st_mtime_ns for n in names}
+    assert main(["pose", "evaluate", str(model), "--data", str(rec), "--figures", str(figs)]) == 2
+    err = capsys.readouterr().err
+    assert "--figures" in err and "--overwrite" in err and err.count("\n") == 1
+    assert {n: (figs / n).stat().st_mtime_ns for n in names} == before
+    assert main(["pose", "evaluate", str(model), "--data", str(rec), "--figures", str(figs), "--overwrite",
+                 "--json"]) == 0
+    capsys.readouterr()
+    assert all((figs / n).stat().st_mtime_ns > before[n] for n in names)
 
     assert main(["pose", "evaluate", str(model), "--data", str(rec), "--per-joint"]) == 0
     assert "beats the mean pose in every axis" in capsys.readouterr().out
