@@ -17,7 +17,7 @@ import numpy as np
 __all__ = ["track_skeletons"]
 
 
-def track_skeletons(encoder, predict, track_frame, r1, r2):
+def track_skeletons(encoder, predict, track_frame, r1, r2, centre_xy_m=None):
     """``([[track_id, joints (25, 3) float32], ...], n_ambiguous)`` of one frame's active tracks.
 
     Parameters
@@ -30,13 +30,21 @@ def track_skeletons(encoder, predict, track_frame, r1, r2):
         What the tracker made of R-1's cloud ``r1`` (its ``point_track`` in ``r1``'s order).
     r1, r2 : (n, 5) float32
         R-1's and R-2's points, :data:`pose.data.CLOUD_COLUMNS`, world axes.
+    centre_xy_m : (2,) array, optional
+        Predict each person moved there, then move the skeleton back (:func:`pose.people.recentre_people`,
+        as ``fmcw pose predict --tracks`` does); None: as measured.
     """
     from pose.data import Clouds
-    from pose.people import track_points
+    from pose.people import recentre_people, track_points
 
     people, n_amb = track_points(r1, track_frame.point_track, track_frame.tracks, r2)
+    offsets = np.zeros((len(people), 2))
+    if centre_xy_m is not None:
+        people, offsets = recentre_people(people, track_frame.tracks, centre_xy_m)
     out = []
-    for tid, mine, mine_r2 in people:
+    for (tid, mine, mine_r2), off in zip(people, offsets):
         x = encoder.encode_clouds(Clouds.from_list([mine]), Clouds.from_list([mine_r2]))
-        out.append([tid, np.asarray(predict(x), np.float32).reshape(-1, 25, 3)[0]])
+        joints = np.asarray(predict(x), np.float32).reshape(-1, 25, 3)[0].copy()
+        joints[:, :2] -= off.astype(np.float32)
+        out.append([tid, joints])
     return out, n_amb

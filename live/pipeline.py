@@ -123,6 +123,10 @@ class LiveSession:
         self.on_output = on_output
         self.recorder = recorder
         self.tracker = tracker
+        if tracker is not None:  # each person predicted where the training people stood (pose.people)
+            from pose.people import model_centre_xy_m
+
+            self.people_centre_xy_m = model_centre_xy_m(model)
         self.associator = Associator(tolerance_s)
         self.queues = {"in_R-1": DropOldestQueue(queue_frames, "in_R-1"),
                        "in_R-2": DropOldestQueue(queue_frames, "in_R-2"),
@@ -306,7 +310,8 @@ class LiveSession:
             if tf is not None:  # one skeleton per track, from its own points (live.people)
                 from .people import track_skeletons
 
-                sk["people"], sk["n_ambiguous"] = track_skeletons(enc, self.predict, tf, p1, p2)
+                sk["people"], sk["n_ambiguous"] = track_skeletons(enc, self.predict, tf, p1, p2,
+                                                                  centre_xy_m=self.people_centre_xy_m)
                 self.meters["people"].add(time.perf_counter() - t2)
             if a is None and chip is not None and int(f1.frame) in chip:  # the chip's own tracker (TI TLVs)
                 a = chip[int(f1.frame)].active

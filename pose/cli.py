@@ -282,7 +282,11 @@ def register(sub) -> None:
     p.add_argument("--figure", default=None, metavar="FIG.png", help="draw a few predicted (and true) skeletons")
     p.add_argument("--tracks", default=None, metavar="TRACKS.npz",
                    help="fmcw track's tracks of POINTS: one skeleton per track and frame, keyed by track id "
-                        "(pose.people)")
+                        "(pose.people); each person is predicted where the training people stood and moved back "
+                        "to their track")
+    p.add_argument("--absolute", action="store_true",
+                   help="with --tracks: predict each person's points where they were measured, without moving "
+                        "them to where the training people stood")
     from fmcw.cli.options import add_limit_options
 
     add_limit_options(p, ("max_points", "max_frames", "max_array_bytes", "max_model_parameters"))
@@ -488,6 +492,8 @@ def _predict(args) -> int:
     check_output_path(args.output, what="-o")  # before the work, not after
     if args.figure:
         check_output_path(args.figure, what="--figure")
+    if args.absolute and not args.tracks:
+        raise ParameterError("--absolute applies with --tracks only")
     model = _model_on_device(args, load_checkpoint(args.model))
     trained = model.info.get("provenance") or {}
     power_field = args.power_field or trained.get("power_field") or DEFAULT_POWER_FIELD

@@ -27,7 +27,8 @@ import sys
 
 import numpy as np
 
-__all__ = ["track_points", "check_single_frame_model", "split_by_track", "predict_people", "match_tracks_to_people"]
+__all__ = ["track_points", "recentre_people", "model_centre_xy_m", "check_single_frame_model", "split_by_track",
+           "predict_people", "match_tracks_to_people"]
 
 #: R-2 points whose two nearest tracks in depth are closer together than this are ambiguous (m).
 AMBIGUITY_M = 0.3
@@ -73,6 +74,53 @@ def track_points(r1, point_track, tracks, r2=None, *, ambiguity_m: float = AMBIG
     return people, n_amb
 
 
+def model_centre_xy_m(model) -> np.ndarray:
+    """``(2,)``: where the model's training people stood on the floor (x, y of its mean skeleton's joints)."""
+    return np.asarray(model.mean_pose_m, np.float64)[:, :2].mean(axis=0)
+
+
+def recentre_people(people, tracks, centre_xy_m):
+    """Each person's points moved on the floor so that their track stands at ``centre_xy_m``.
+
+    A network regresses absolute positions and has seen people only where
+    its training people stood; a person elsewhere in the room (1.5 m to the
+    side, say) gets a skeleton pulled back towards there. So each person is
+    predicted where the training data stood, and the skeleton is moved back
+    by the same offset: the tracker gives the position, the network the pose.
+    R-1's points move in x and y; R-2's only in depth (y), since R-2 does
+    not measure the lateral position (its x is the mounting's, for every
+    person alike). Heights (z) never move: they are measured from the floor.
+
+    Parameters
+    ----------
+    people : list of (track_id, r1_points, r2_points or None)
+        What :func:`track_points` returns.
+    tracks : numpy.ndarray
+        The frame's tracks (:data:`fmcw.tracking.TRACK_DTYPE`), holding every id of ``people``.
+    centre_xy_m : (2,) array
+        Where to move each track (:func:`model_centre_xy_m`).
+
+    Returns
+    -------
+    moved : list of (track_id, r1_points, r2_points or None)
+        Copies, moved.
+    offsets_xy_m : (n_people, 2) float64
+        What was added to each person's x and y: subtract it from the skeleton's x and y.
+    """
+    centre = np.asarray(centre_xy_m, np.float64).reshape(2)
+    moved, offsets = [], np.zeros((len(people), 2), np.float64)
+    for i, (tid, mine, mine_r2) in enumerate(people):
+        row = tracks[tracks["id"] == tid][0]
+        offsets[i] = centre - (float(row["x_m"]), float(row["y_m"]))
+        mine = mine.copy()
+        mine[:, :2] += offsets[i].astype(mine.dtype)
+        if mine_r2 is not None:
+            mine_r2 = mine_r2.copy()
+            mine_r2[:, 1] += mine_r2.dtype.type(offsets[i, 1])
+        moved.append((tid, mine, mine_r2))
+    return moved, offsets
+
+
 def check_single_frame_model(model, what: str) -> None:
     """Refuse a temporal model where each person's frames are predicted alone (one window per stream)."""
     from .errors import ParameterError
@@ -83,7 +131,7 @@ def check_single_frame_model(model, what: str) -> None:
 
 
 def split_by_track(clouds, clouds_r2, frame_index, track_file, *, source="POINTS",
-                   ambiguity_m: float = AMBIGUITY_M):
+                   ambiguity_m: float = AMBIGUITY_M, centre_xy_m=None):
     """Per (frame, active track): that person's R-1 (and R-2) points.
 
     Parameters
@@ -94,20 +142,23 @@ def split_by_track(clouds, clouds_r2, frame_index, track_file, *, source="POINTS
         Frame index of each cloud (the point file's).
     track_file : fmcw.tracking.TrackFile
         The tracks of the same point file.
+    centre_xy_m : (2,) array, optional
+        Move each person there first (:func:`recentre_people`); None: the points as measured.
 
     Returns
     -------
     person, person_r2 : Clouds, Clouds or None
         One entry per row.
     rows : dict
-        ``track_id`` (int32), ``frame`` (position in ``clouds``), ``frame_index`` (int64), and
+        ``track_id`` (int32), ``frame`` (position in ``clouds``), ``frame_index`` (int64),
+        ``offset_xy_m`` (n_rows, 2; what :func:`recentre_people` added, zeros without ``centre_xy_m``), and
         ``n_ambiguous`` (R-2 points between two tracks at one depth).
     """
     from .data.dataset import Clouds
     from .errors import ParameterError
 
     by_frame = track_file.by_frame()
-    parts, parts_r2, ids, pos = [], [], [], []
+    parts, parts_r2, ids, pos, offsets = [], [], [], [], []
     n_amb = 0
     for k, f_idx in enumerate(np.asarray(frame_index).tolist()):
         tf = by_frame.get(int(f_idx))
@@ -120,6 +171,10 @@ def split_by_track(clouds, clouds_r2, frame_index, track_file, *, source="POINTS
         people, amb = track_points(pts, tf.point_track, tf.tracks, None if clouds_r2 is None else clouds_r2.frame(k),
                                    ambiguity_m=ambiguity_m)
         n_amb += amb
+        off = np.zeros((len(people), 2))
+        if centre_xy_m is not None:
+            people, off = recentre_people(people, tf.tracks, centre_xy_m)
+        offsets.extend(off)
         for tid, mine, mine_r2 in people:
             parts.append(mine)
             if mine_r2 is not None:
@@ -130,7 +185,8 @@ def split_by_track(clouds, clouds_r2, frame_index, track_file, *, source="POINTS
     person = Clouds.from_list(parts)
     person_r2 = Clouds.from_list(parts_r2) if clouds_r2 is not None else None
     return person, person_r2, {"track_id": np.asarray(ids, np.int32), "frame": pos,
-                               "frame_index": np.asarray(frame_index, np.int64)[pos], "n_ambiguous": n_amb}
+                               "frame_index": np.asarray(frame_index, np.int64)[pos],
+                               "offset_xy_m": np.asarray(offsets, np.float64).reshape(-1, 2), "n_ambiguous": n_amb}
 
 
 def match_tracks_to_people(track_xy, frame_index, joints_all, max_distance_m: float = 0.5):
@@ -167,7 +223,9 @@ def predict_people(args, model, clouds, clouds_r2, index, stamps, prov) -> int:
 
     track_file = load_tracks(args.tracks)
     _check_same_clouds(args, track_file, prov)
-    person, person_r2, rows = split_by_track(clouds, clouds_r2, index, track_file, source=args.points)
+    centre = None if args.absolute or model.encoder is None else model_centre_xy_m(model)
+    person, person_r2, rows = split_by_track(clouds, clouds_r2, index, track_file, source=args.points,
+                                             centre_xy_m=centre)
     n = len(person)
     if n == 0:
         raise ParameterError(f"{args.tracks}: no active track in any frame of {args.points}; nothing written to "
@@ -182,6 +240,7 @@ def predict_people(args, model, clouds, clouds_r2, index, stamps, prov) -> int:
             idx = np.arange(start, min(start + 4096, n))
             x = model.encoder.encode_clouds(person.take(idx), None if person_r2 is None else person_r2.take(idx))
             joints[idx] = model.predict_inputs(x)
+        joints[:, :, :2] -= rows["offset_xy_m"][:, None, :].astype(np.float32)  # back where each person stands
     with atomic_path(args.output, what="-o") as tmp:
         np.savez_compressed(tmp, joints_m=joints.astype(np.float32), track_id=rows["track_id"],
                             frame_index=rows["frame_index"], timestamp_s=np.asarray(stamps)[rows["frame"]],

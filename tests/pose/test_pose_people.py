@@ -48,7 +48,8 @@ def test_one_skeleton_per_track_equals_the_single_person_path(tmp_path, capsys, 
     assert main(["track", str(pts), "-o", str(tracks), "--quiet"]) == 0
     out = tmp_path / "people.npz"
     capsys.readouterr()
-    assert main(["pose", "predict", str(model), str(pts), "--tracks", str(tracks), "-o", str(out), "--force"]) == 0
+    assert main(["pose", "predict", str(model), str(pts), "--tracks", str(tracks), "-o", str(out), "--force",
+                 "--absolute"]) == 0
     tf = load_tracks(tracks)
     n_rows = sum(int(np.sum(f.tracks["state"] == 2)) for f in tf.frames)
     with np.load(out, allow_pickle=False) as z:
@@ -66,6 +67,31 @@ def test_one_skeleton_per_track_equals_the_single_person_path(tmp_path, capsys, 
         with np.load(tmp_path / "s.npz") as z:
             np.testing.assert_allclose(joints[(frames == k) & (ids == tid)][0], z["joints_m"][0], atol=1e-5)
         assert 10 <= mine.sum() <= 20  # and the tracker gave it one person's 15 points, give or take
+    # by default each person is predicted moved to where the training people stood, then moved back
+    from pose.checkpoint import load_checkpoint
+    from pose.people import model_centre_xy_m
+
+    centre = model_centre_xy_m(load_checkpoint(model))
+    assert main(["pose", "predict", str(model), str(pts), "--tracks", str(tracks), "-o", str(out), "--force"]) == 0
+    with np.load(out, allow_pickle=False) as z:
+        moved_joints, ids, frames = z["joints_m"], z["track_id"], z["frame_index"]
+    for tid in set(ids.tolist()):
+        row = f.tracks[f.tracks["id"] == tid][0]
+        offset = centre - (row["x_m"], row["y_m"])
+        assert np.hypot(*offset) > 0.3  # the two people stand away from the training data's centre
+        mine = clouds[k].points[f.point_track == tid].copy()
+        mine["x_m"] += offset[0]
+        mine["y_m"] += offset[1]
+        save_npz(tmp_path / "moved.npz", [PointCloud(mine, k, clouds[k].timestamp_s)], provenance=prov)
+        assert main(["pose", "predict", str(model), str(tmp_path / "moved.npz"), "-o", str(tmp_path / "s.npz"),
+                     "--force"]) == 0
+        with np.load(tmp_path / "s.npz") as z:
+            want = z["joints_m"][0].copy()
+        want[:, :2] -= offset.astype(np.float32)
+        np.testing.assert_allclose(moved_joints[(frames == k) & (ids == tid)][0], want, atol=1e-4)
+    capsys.readouterr()
+    assert main(["pose", "predict", str(model), str(pts), "-o", str(out), "--force", "--absolute"]) == 2
+    assert "--absolute applies with --tracks only" in capsys.readouterr().err
     # tracks made from clouds of another profile are refused with one line
     other = tmp_path / "other.npz"
     clouds2, prov2 = _two_people(profile_text="frameCfg 0 1 64 0 100 1 0\n")
