@@ -24,7 +24,7 @@ end, :func:`fmcw.dsp._locate._locate`, calls the kernels of
 :func:`~fmcw.dsp.estimate_angles`, :func:`~fmcw.dsp.aoa_fov_mask` and
 :func:`~fmcw.dsp.make_point_cloud`, each stage's parameters one named tuple
 built here); :meth:`Chain.stages` returns every stage's output, and
-``tests/fmcw/test_chain_stages.py`` holds each public step equal to it.
+``tests/fmcw/chain/test_chain_stages.py`` holds each public step equal to it.
 :mod:`fmcw.reference` is the same chain in plain numpy; the tests hold the
 two equal.
 

@@ -1,4 +1,4 @@
-"""The range-FFT backends: FFTW and scipy agree with numpy's FFT (the chain with each: test_chain.py)."""
+"""The range-FFT backends: FFTW and scipy agree with numpy's FFT (the chain with each: chain/test_chain.py)."""
 
 from __future__ import annotations
 

@@ -27,7 +27,7 @@ import pytest
 
 from fmcw.cli import build_parser, iter_commands, main
 
-PROFILE = Path(__file__).resolve().parents[2] / "fmcw" / "profiles" / "mmpose_awr1642.cfg"
+PROFILE = Path(__file__).resolve().parents[3] / "fmcw" / "profiles" / "mmpose_awr1642.cfg"
 KINDS = ("missing", "wrong-kind", "empty", "folder")
 #: Options that name an input file when a command has no positional input.
 OPTIONAL_INPUTS = ("cfg", "model", "points")
@@ -151,7 +151,7 @@ CASES, UNCOVERED = _cases()
 def _run(argv, capsys, timeout=None):
     """(exit status, stderr) of ``fmcw argv``: in-process, or as a child for CHILD commands."""
     if argv[0] in CHILD:
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[2])]
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[3])]
                                                           + ([os.environ["PYTHONPATH"]]
                                                              if os.environ.get("PYTHONPATH") else [])))
         try:

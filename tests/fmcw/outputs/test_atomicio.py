@@ -16,7 +16,7 @@ import pytest
 from fmcw.atomicio import OutputError, atomic_output, atomic_path, check_output_path
 from fmcw.cli import main
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PROFILE = ROOT / "fmcw" / "profiles" / "mmpose_awr1642.cfg"
 
 
