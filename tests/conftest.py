@@ -44,6 +44,38 @@ SLOW = (
     "tests/fmcw/simulate/test_simulate_signal.py::test_fast_mode_close_to_exact_for_slow_targets",
     "tests/fmcw/outputs/test_atomicio.py::test_ctrl_c_during_capture_export_leaves_a_fifo_target_in_place",
     "tests/fmcw/chain/test_plotting.py::test_plot_point_file_views_and_gif",
+    # measured at 1.5 s or more in a `make check` run (2 cores, one of them busy), so that the quick loop stays quick
+    "tests/bench/test_bench_e2e.py::test_e2e_json_keys_and_backends",
+    "tests/fmcw/archive/test_archive.py::test_worker_killed_mid_run_result_complete_without_duplicates",
+    "tests/fmcw/cli/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[archive-compress[sources]-wrong-kind]",
+    "tests/fmcw/cli/test_first_run.py::test_compiling_the_kernels_is_announced_once_then_they_come_from_the_cache",
+    "tests/fmcw/cli/test_first_run.py::test_not_on_a_pipe",
+    "tests/fuzz/test_fuzz_archive.py::test_damaged_archives_are_repaired_by_a_rerun",
+    "tests/fuzz/test_fuzz_checkpoints.py::test_a_pickle_payload_is_refused_without_torchs_advice",
+    "tests/fuzz/test_fuzz_dca1000.py::test_capture_record_under_spoofing_keeps_the_data_and_reports",
+    "tests/fuzz/test_fuzz_live_web.py::test_malformed_requests_log_one_rate_limited_line",
+    "tests/fuzz/test_fuzz_live_web.py::test_only_the_page_itself_may_watch",
+    "tests/fuzz/test_fuzz_profiles.py::test_mutated_profiles_end_in_config_error_or_a_config",
+    "tests/fuzz/test_fuzz_provenance.py::test_hostile_provenance_is_refused",
+    "tests/fuzz/test_fuzz_replay.py::test_hostile_replays",
+    "tests/fuzz/test_fuzz_sidecars.py::test_hostile_sidecars_through_the_cli",
+    "tests/hw/test_uart.py::test_a_long_pending_packet_is_scanned_once_not_on_every_chunk",
+    "tests/live/test_live_page.py::test_the_page_labels_what_it_draws",
+    "tests/live/test_live_people.py::test_a_simulated_crowd_of_two_gives_two_skeletons_that_pose_predict_tracks_agrees_with",
+    "tests/live/test_live_people.py::test_the_page_draws_each_persons_skeleton_in_its_tracks_colour",
+    "tests/live/test_live_rerun.py::test_live_rerun_writes_points_and_skeletons",
+    "tests/live/test_live_summary.py::test_sigterm_prints_the_same_summary_as_the_end_of_duration",
+    "tests/live/test_live_temporal.py::test_cli_live_runs_a_point_set_model[1]",
+    "tests/live/test_live_temporal.py::test_cli_live_runs_a_point_set_model[3]",
+    "tests/pose/test_pose_cli.py::test_predict_two_radars_from_two_files",
+    "tests/pose/test_pose_compress.py::test_compress_cli",
+    "tests/pose/test_pose_figures.py::test_pose_predict_figure_draws_the_points_it_predicted_from",
+    "tests/pose/test_pose_people.py::test_two_radar_model_gets_each_persons_r2_points_by_depth",
+    "tests/pose/test_pose_points.py::test_cli_points_model_and_its_options",
+    "tests/pose/test_pose_temporal.py::test_cli_paper_preset",
+    "tests/pose/test_pose_temporal.py::test_cli_pool_option_reaches_the_model",
+    "tests/pose/test_pose_temporal.py::test_trains_a_few_steps_and_round_trips_through_a_checkpoint[0]",
+    "tests/pose/test_pose_train_infra.py::test_summary_history_and_kept_weights_agree_on_the_best_epoch",
 )
 
 
@@ -64,6 +96,7 @@ def pytest_collection_modifyitems(config, items):
                 item.add_marker(pytest.mark.slow)
                 used.add(entry)
     stale = [e for e in SLOW if e.split("::")[0] in files and e not in used]
+    stale += [e for e in SLOW if not (config.rootpath / e.split("::")[0]).exists()]  # a file moved or deleted
     if stale and not any("::" in str(a) for a in config.args):  # (a run of single tests collects only those)
         warnings.warn(f"tests/conftest.py SLOW names tests that do not exist (rename them there): {stale}",
                       pytest.PytestWarning, stacklevel=1)
