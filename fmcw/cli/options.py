@@ -16,7 +16,7 @@ import sys
 from ..limits import DEFAULT_LIMITS, MIB, Limits
 
 __all__ = ["require_ascii", "compile_notice", "COMPILE_ESTIMATE", "add_limit_options", "add_cfg_override_option",
-           "add_overwrite_option", "refuse_overwrite", "limits_from_args", "progress_bar", "LIMIT_OPTION_NAMES", "PROFILE_LIMITS",
+           "add_overwrite_option", "limits_from_args", "progress_bar", "LIMIT_OPTION_NAMES", "PROFILE_LIMITS",
            "CAPTURE_LIMITS"]
 
 #: Limits field -> (option, dest, scale from the option's unit to the field's, help).

@@ -59,3 +59,38 @@ def moving_recording():
 def toy():
     """``toy(n=24, seed=0)``: a small single-radar PoseDataset a network can fit."""
     return _toy_dataset
+
+
+def _two_radar_model(folder, *, n=40, seed=3, r2_lateral=True, r2_delay_s=0.004, r2_seed=3):
+    """A moving person seen by both radars, and mm-Pose trained one epoch on it (``fmcw pose train``).
+
+    R-2's clouds are R-1's points with their heights jittered by 5 cm (drawn from ``r2_seed``), ``r2_delay_s`` later; with
+    ``r2_lateral`` False their x is 0, as the paper's R-2 (which does not measure it) gives. Writes
+    ``r1.npz`` (R-1 alone, with the skeleton), ``both.npz`` (both radars) and ``m2.pt`` into ``folder``.
+    Returns ``{"r1", "r2", "joints", "stamps", "both", "model"}``.
+    """
+    from fmcw.cli import main
+    from fmcw.pointcloud import PointCloud
+    from pose.data.recorded import save_recording
+
+    rng = np.random.default_rng(r2_seed)
+    r1 = _moving_recording(folder / "r1.npz", n=n, seed=seed)
+    r2 = [PointCloud.from_fields(frame=c.frame, timestamp_s=c.timestamp_s + r2_delay_s,
+                                 x_m=c.points["x_m"] if r2_lateral else np.zeros(len(c)), y_m=c.points["y_m"],
+                                 z_m=c.points["z_m"] + rng.normal(scale=0.05, size=len(c)),
+                                 rcs_db=c.points["rcs_db"], velocity_mps=c.points["velocity_mps"]) for c in r1]
+    with np.load(folder / "r1.npz", allow_pickle=False) as z:
+        joints, stamps = z["skeleton_joints_m"], z["skeleton_timestamp_s"]
+    both = folder / "both.npz"
+    save_recording(both, r1, joints, stamps, clouds_r2=r2, subject=1)
+    model = folder / "m2.pt"
+    assert main(["pose", "train", "--data", str(both), "--model", "mmpose", "--epochs", "1", "--seed", "1",
+                 "--quiet", "-o", str(model)]) == 0
+    return {"r1": r1, "r2": r2, "joints": joints, "stamps": stamps, "both": both, "model": model}
+
+
+@pytest.fixture(scope="session")
+def two_radar_model():
+    """``two_radar_model(folder, n=40, seed=3, r2_lateral=True, r2_delay_s=0.004, r2_seed=3)``: a two-radar recording
+    and mm-Pose trained on it; see :func:`_two_radar_model`."""
+    return _two_radar_model

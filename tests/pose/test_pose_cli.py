@@ -5,8 +5,7 @@ import json
 import numpy as np
 
 from fmcw.cli import main
-from fmcw.pointcloud import PointCloud, save_npz
-from pose.data.recorded import save_recording
+from fmcw.pointcloud import save_npz
 
 
 def test_train_evaluate_predict(tmp_path, capsys, moving_recording):
@@ -74,20 +73,10 @@ def test_bad_data_exits_2(tmp_path, capsys):
     assert main(["pose", "train", "--data", "mars", "--subjects", "x", "-o", str(tmp_path / "m.pt")]) == 2
 
 
-def test_predict_two_radars_from_two_files(tmp_path, capsys, moving_recording):
+def test_predict_two_radars_from_two_files(tmp_path, capsys, two_radar_model):
     """R-2 clouds given with --r2 (as two `fmcw process` outputs) == the same clouds as r2_* arrays of one file."""
-    rng = np.random.default_rng(3)
-    r1 = moving_recording(tmp_path / "r1.npz", n=40, seed=3)
-    r2 = [PointCloud.from_fields(frame=c.frame, timestamp_s=c.timestamp_s + 0.004, x_m=c.points["x_m"],
-                                 y_m=c.points["y_m"], z_m=c.points["z_m"] + rng.normal(scale=0.05, size=len(c)),
-                                 rcs_db=c.points["rcs_db"], velocity_mps=c.points["velocity_mps"]) for c in r1]
-    with np.load(tmp_path / "r1.npz", allow_pickle=False) as z:
-        joints, stamps = z["skeleton_joints_m"], z["skeleton_timestamp_s"]
-    both = tmp_path / "both.npz"
-    save_recording(both, r1, joints, stamps, clouds_r2=r2, subject=1)
-    model = tmp_path / "m2.pt"
-    assert main(["pose", "train", "--data", str(both), "--model", "mmpose", "--epochs", "1", "--seed", "1",
-                 "--quiet", "-o", str(model)]) == 0
+    m = two_radar_model(tmp_path)
+    r1, r2, both, model = m["r1"], m["r2"], m["both"], m["model"]
     capsys.readouterr()
     p1, p2 = tmp_path / "p1.npz", tmp_path / "p2.npz"
     save_npz(p1, r1)

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from fmcw.cli import main
-from fmcw.pointcloud import PointCloud, save_npz
+from fmcw.pointcloud import save_npz
 from pose import figures
 from pose.data import Clouds
-from pose.data.recorded import save_recording
 
 
 @pytest.fixture
@@ -75,19 +74,9 @@ def test_skeletons_png_names_the_dataset_and_its_split(drawn, tmp_path):
     assert "mars/woutlier s1,3 test" in title and "4 of 10 frames" in title
 
 
-def test_pose_predict_figure_draws_the_points_it_predicted_from(tmp_path, capsys, moving_recording, drawn):
-    rng = np.random.default_rng(3)
-    r1 = moving_recording(tmp_path / "r1.npz", n=12, seed=3)
-    r2 = [PointCloud.from_fields(frame=c.frame, timestamp_s=c.timestamp_s + 0.004, x_m=c.points["x_m"],
-                                 y_m=c.points["y_m"], z_m=c.points["z_m"] + rng.normal(scale=0.05, size=len(c)),
-                                 rcs_db=c.points["rcs_db"], velocity_mps=c.points["velocity_mps"]) for c in r1]
-    with np.load(tmp_path / "r1.npz", allow_pickle=False) as z:
-        joints, stamps = z["skeleton_joints_m"], z["skeleton_timestamp_s"]
-    both = tmp_path / "both.npz"
-    save_recording(both, r1, joints, stamps, clouds_r2=r2, subject=1)
-    model = tmp_path / "m.pt"
-    assert main(["pose", "train", "--data", str(both), "--model", "mmpose", "--epochs", "1", "--seed", "1",
-                 "--quiet", "-o", str(model)]) == 0
+def test_pose_predict_figure_draws_the_points_it_predicted_from(tmp_path, capsys, two_radar_model, drawn):
+    m = two_radar_model(tmp_path, n=12)
+    r1, r2, joints, model = m["r1"], m["r2"], m["joints"], m["model"]
     p1, p2 = tmp_path / "p1.npz", tmp_path / "p2.npz"
     save_npz(p1, r1)
     save_npz(p2, r2)

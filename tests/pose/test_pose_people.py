@@ -103,21 +103,8 @@ def test_one_skeleton_per_track_equals_the_single_person_path(tmp_path, capsys, 
 
 
 @pytest.mark.timeout(300)
-def test_two_radar_model_gets_each_persons_r2_points_by_depth(tmp_path, capsys, moving_recording):
-    from pose.data.recorded import save_recording
-
-    rng = np.random.default_rng(5)
-    r1 = moving_recording(tmp_path / "r1.npz", n=40, seed=3)
-    r2 = [PointCloud.from_fields(frame=c.frame, timestamp_s=c.timestamp_s, x_m=np.zeros(len(c)),
-                                 y_m=c.points["y_m"], z_m=c.points["z_m"] + rng.normal(scale=0.05, size=len(c)),
-                                 rcs_db=c.points["rcs_db"], velocity_mps=c.points["velocity_mps"]) for c in r1]
-    with np.load(tmp_path / "r1.npz", allow_pickle=False) as z:
-        joints, stamps = z["skeleton_joints_m"], z["skeleton_timestamp_s"]
-    both = tmp_path / "both.npz"
-    save_recording(both, r1, joints, stamps, clouds_r2=r2, subject=1)
-    model = tmp_path / "m2.pt"
-    assert main(["pose", "train", "--data", str(both), "--model", "mmpose", "--epochs", "1", "--seed", "1",
-                 "--quiet", "-o", str(model)]) == 0
+def test_two_radar_model_gets_each_persons_r2_points_by_depth(tmp_path, capsys, two_radar_model):
+    model = two_radar_model(tmp_path, r2_lateral=False, r2_delay_s=0.0, r2_seed=5)["model"]
     clouds, prov = _two_people()
     # each person's points at their depth and a height of their own (x unknown to R-2)
     r2_people = []
