@@ -21,15 +21,6 @@ def _info(capsys, *args):
     return json.loads(capsys.readouterr().out)
 
 
-@pytest.fixture(scope="module")
-def small_cfg(tmp_path_factory):
-    """A small profile file: 8 loops, TX1/TX2, 4 RX, 64 samples, I first."""
-    cfg = RadarConfig.default().replace(n_loops=8, n_samples=64, iq_swap=False)
-    path = tmp_path_factory.mktemp("cfg") / "small.cfg"
-    path.write_text(cfg.to_text())
-    return path, RadarConfig.from_file(path)
-
-
 def _frames(cfg, n, seed=0):
     lay = FrameLayout.from_config(cfg)
     rng = np.random.default_rng(seed)

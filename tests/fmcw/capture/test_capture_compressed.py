@@ -18,14 +18,6 @@ from fmcw.config import RadarConfig
 REAL = "raw/xwr16xx_2tx4rx_128s_255loops.bin"
 
 
-@pytest.fixture(scope="module")
-def small_cfg(tmp_path_factory):
-    cfg = RadarConfig.default().replace(n_loops=8, n_samples=64, iq_swap=False)
-    path = tmp_path_factory.mktemp("cfg") / "small.cfg"
-    path.write_text(cfg.to_text())
-    return path, RadarConfig.from_file(path)
-
-
 def _frames(cfg, n, seed=0):
     lay = FrameLayout.from_config(cfg)
     rng = np.random.default_rng(seed)
