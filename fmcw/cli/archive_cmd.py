@@ -43,14 +43,9 @@ def register(sub) -> None:
                     "processed).")
     p.add_argument("sources", nargs="+", metavar="SRC", help="captures, or folders searched for captures")
     p.add_argument("-o", "--output", required=True, metavar="OUT.parquet/", help="archive folder to write")
-    p.add_argument("--engine", choices=("dask", "serial"), default="dask",
-                   help="dask (default): a local cluster or --scheduler; serial: the same tasks in this process")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786 "
-                   "(its workers must see the captures and OUT at the same paths)")
-    p.add_argument("--workers", type=int, metavar="N", help="worker processes of the local cluster "
-                   "(default: the cores)")
+    _add_engine_options(p, "an existing Dask scheduler, e.g. tcp://host:8786 (its workers must see the captures "
+                           "and OUT at the same paths)")
     p.add_argument("--frames-per-task", type=int, metavar="K", help="frames per task (default: about 1 s)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_chain_options(p)
     p.set_defaults(func=_process)
 
@@ -64,13 +59,18 @@ def register(sub) -> None:
     p.add_argument("sources", nargs="+", metavar="SRC", help="captures, or folders searched for captures")
     p.add_argument("-o", "--output", required=True, metavar="DST/", help="folder to write")
     p.add_argument("--cfg", help="chirp profile for every capture (default: each capture's own)")
+    _add_engine_options(p, "an existing Dask scheduler, e.g. tcp://host:8786")
+    p.set_defaults(func=_compress)
+
+
+def _add_engine_options(p, scheduler_help: str) -> None:
+    """Where the tasks of an archive command run: ``--engine``, ``--scheduler``, ``--workers``, ``--quiet``."""
     p.add_argument("--engine", choices=("dask", "serial"), default="dask",
                    help="dask (default): a local cluster or --scheduler; serial: the same tasks in this process")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--scheduler", metavar="ADDRESS", help=scheduler_help)
     p.add_argument("--workers", type=int, metavar="N", help="worker processes of the local cluster "
                    "(default: the cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_compress)
 
 
 def _process(args) -> int:
