@@ -212,6 +212,9 @@ def register(sub) -> None:
     training.add_argument("--augment-drop", type=float, default=None, metavar="P",
                           help="point-set model: drop each training point with probability P, anew every batch "
                                "(default 0: off)")
+    training.add_argument("--augment-scale", type=float, default=None, metavar="A",
+                          help="point-set model: scale each training frame's points and skeleton together about "
+                               "the training box's centre by a factor in [1-A, 1+A], anew every batch (default 0: off)")
     training.add_argument("--optimizer", default=None, choices=("adam", "adamw"),
                           help="adam (weight decay as an L2 gradient term) or adamw (decoupled; default adam)")
     training.add_argument("--schedule", default=None, choices=("constant", "plateau"),
@@ -297,7 +300,7 @@ def register(sub) -> None:
 #: Options of ``pose train`` that only the temporal model reads (TrainConfig fields; unset: its defaults).
 _TEMPORAL_OPTIONS = ("window", "pool", "temporal", "newest_features", "chunk_frames")
 #: Options of ``pose train`` that only the point-set model reads (``--window`` and ``--chunk-frames`` too).
-_POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop")
+_POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop", "augment_scale")
 #: Training settings that differ by model when not given: the point-set model's measured best
 #: (a learning rate halved on plateaus, which needs the longer patience; pose/RESULTS_NLP.md).
 _MODEL_DEFAULTS = {"points": {"schedule": "plateau", "patience": 10}}

@@ -128,6 +128,12 @@ class TrainConfig:
     augment_drop : float
         Point-set model: each point of a training frame left out with this
         probability, anew every batch. 0: off.
+    augment_scale : float
+        Point-set model: each training frame's points and skeleton scaled
+        together about the encoder's centre by a factor drawn uniformly from
+        ``[1 - a, 1 + a]``, anew every batch (a window's frames by one
+        factor): a taller or shorter person, nearer or farther from the box's
+        centre. 0: off.
     augment_shift_m : float
         Translation augmentation: every epoch each training frame (its
         clouds and skeleton together) is moved by a fresh uniform random
@@ -165,6 +171,7 @@ class TrainConfig:
     augment_rotate_deg: float = 0.0
     augment_mirror: bool = False
     augment_drop: float = 0.0
+    augment_scale: float = 0.0
 
     def __post_init__(self):
         if self.window is None:  # the model's own default
@@ -181,11 +188,14 @@ class TrainConfig:
             raise ParameterError(f"schedule = {self.schedule!r} is unknown; allowed: {SCHEDULES}")
         if not (0.0 <= float(self.augment_drop) < 1.0):
             raise ParameterError(f"augment_drop = {self.augment_drop!r} is outside the allowed range [0, 1)")
+        if not (0.0 <= float(self.augment_scale) < 1.0):
+            raise ParameterError(f"augment_scale = {self.augment_scale!r} is outside the allowed range [0, 1)")
         if not (0.0 <= float(self.augment_rotate_deg) <= 180.0):
             raise ParameterError(f"augment_rotate_deg = {self.augment_rotate_deg!r} is outside the allowed "
                                  "range [0, 180]")
-        if self.model != "points" and (self.augment_drop or self.augment_rotate_deg or self.augment_mirror):
-            raise ParameterError("rotation, mirror and point-dropout augmentation are for the point-set model "
+        if self.model != "points" and (self.augment_drop or self.augment_rotate_deg or self.augment_mirror
+                                        or self.augment_scale):
+            raise ParameterError("rotation, mirror, scale and point-dropout augmentation are for the point-set model "
                                  f"(model='points'); this trains {self.model!r}")
         for name, low in (("epochs", 0), ("batch_size", 1), ("patience", 1), ("image_size", 1), ("window", 1),
                           ("chunk_frames", 1), ("pool", 1), ("newest_features", 0), ("max_points", 1),
@@ -398,7 +408,7 @@ def train_model(train: PoseDataset, val: PoseDataset | None = None, config: Trai
 
 
 class _PointAugment:
-    """Rotation about the vertical, mirroring and point dropout of point-set training batches (on the device).
+    """Rotation about the vertical, mirroring, scaling and point dropout of point-set training batches (on the device).
 
     The encoded coordinates are ``(p - centre) / scale`` with one scale for
     every axis, so turning or mirroring them about the origin turns or
@@ -411,7 +421,8 @@ class _PointAugment:
         self.angle = math.radians(float(cfg.augment_rotate_deg))
         self.mirror = bool(cfg.augment_mirror)
         self.drop = float(cfg.augment_drop)
-        self.active = bool(self.angle or self.mirror or self.drop)
+        self.scale = float(cfg.augment_scale)
+        self.active = bool(self.angle or self.mirror or self.drop or self.scale)
         self.gen, self.device = gen, device
         if self.active:
             self.centre = torch.as_tensor(encoder.centre_m, dtype=torch.float32, device=device)
@@ -420,46 +431,51 @@ class _PointAugment:
             self.swap = torch.as_tensor(swap, device=device)
 
     def _draw(self, n):
-        """``(cos, sin, mirrored)`` per sample, ``(n,)`` each."""
+        """``(cos, sin, mirrored, scale)`` per sample, ``(n,)`` each (the scale only drawn when on, so
+        the draws of the other moves do not change with it)."""
         theta = (2 * torch.rand(n, generator=self.gen) - 1) * self.angle
         flip = torch.rand(n, generator=self.gen) < 0.5 if self.mirror else torch.zeros(n, dtype=torch.bool)
-        return theta.cos().to(self.device), theta.sin().to(self.device), flip.to(self.device)
+        k = 1 + (2 * torch.rand(n, generator=self.gen) - 1) * self.scale if self.scale else torch.ones(n)
+        return (theta.cos().to(self.device), theta.sin().to(self.device), flip.to(self.device),
+                k.to(self.device))
 
-    def _points(self, x, c, s, f):
-        """Frames ``(m, P, F)`` moved by per-frame ``c, s, f``; points dropped."""
+    def _points(self, x, c, s, f, k):
+        """Frames ``(m, P, F)`` moved by per-frame ``c, s, f, k``; points dropped."""
         x = x.clone()
         px = torch.where(f[:, None], -x[..., 0], x[..., 0])
         py = x[..., 1]
         x[..., 0], x[..., 1] = c[:, None] * px - s[:, None] * py, s[:, None] * px + c[:, None] * py
+        if self.scale:
+            x[..., :3] = x[..., :3] * k[:, None, None]
         if self.drop:
             keep = (torch.rand(x.shape[:2], generator=self.gen) >= self.drop).to(self.device)
             x = x * keep[..., None]
         return x
 
-    def _joints(self, j, c, s, f):
+    def _joints(self, j, c, s, f, k):
         """Skeletons ``(m, 25, 3)`` metres moved like their points."""
         j = j - self.centre
         j = torch.where(f[:, None, None], j[:, self.swap] * torch.tensor([-1.0, 1.0, 1.0], device=j.device), j)
         jx, jy = j[..., 0], j[..., 1]
         j = torch.stack([c[:, None] * jx - s[:, None] * jy, s[:, None] * jx + c[:, None] * jy, j[..., 2]], dim=-1)
-        return j + self.centre
+        return j * k[:, None, None] + self.centre
 
     def forward(self, net, x, joints_m, idx, windows):
         """``(standardised output, standardised target)`` of the augmented batch ``idx``."""
         if windows is None:
-            c, s, f = self._draw(idx.numel())
-            xb = self._points(x[idx], c, s, f)
-            return net.forward_standardised(xb), net.standardise(self._joints(joints_m[idx], c, s, f))
+            c, s, f, k = self._draw(idx.numel())
+            xb = self._points(x[idx], c, s, f, k)
+            return net.forward_standardised(xb), net.standardise(self._joints(joints_m[idx], c, s, f, k))
         # one move per window, its frames together. Not one for the whole batch: batch norm would take
         # a move shared by every frame of the batch out of the features, and the target could not follow
         # (that trained to worse than the mean pose). A frame read by two windows is moved once for each.
         w = windows[idx]
         b, n = w.shape
-        c, s, f = self._draw(b)
+        c, s, f, k = self._draw(b)
         frames = self._points(x[w.reshape(-1)], c.repeat_interleave(n), s.repeat_interleave(n),
-                              f.repeat_interleave(n))
+                              f.repeat_interleave(n), k.repeat_interleave(n))
         out = net.from_features(net.frame_features(frames).reshape(b, n, -1))
-        return out, net.standardise(self._joints(joints_m[idx], c, s, f))
+        return out, net.standardise(self._joints(joints_m[idx], c, s, f, k))
 
 
 def _widen_bounds(encoder, shift_m: float) -> None:

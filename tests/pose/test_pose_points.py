@@ -86,9 +86,9 @@ def test_rotation_and_mirror_move_points_and_joints_together(toy):
     aug = _PointAugment(cfg, enc, torch.Generator().manual_seed(0), "cpu")
     x = torch.from_numpy(enc.encode(ds))
     j = torch.from_numpy(ds.joints_m)
-    c, s, f = aug._draw(len(ds))
-    assert f.any() and (~f).any()
-    xa, ja = aug._points(x, c, s, f), aug._joints(j, c, s, f)
+    c, s, f, k1 = aug._draw(len(ds))
+    assert f.any() and (~f).any() and torch.equal(k1, torch.ones(len(ds)))
+    xa, ja = aug._points(x, c, s, f, k1), aug._joints(j, c, s, f, k1)
     # every point keeps its distance to every joint (a rigid move of the whole scene)
     for i in range(len(ds)):
         n = int(x[i, :, 6].sum())
@@ -100,10 +100,35 @@ def test_rotation_and_mirror_move_points_and_joints_together(toy):
 
     hl, hr = JOINT_NAMES.index("HandLeft"), JOINT_NAMES.index("HandRight")
     k = int(torch.nonzero(f)[0])  # a mirrored frame with a zero turn: HandLeft takes HandRight's mirror image
-    mirrored = aug._joints(j[k:k + 1], torch.ones(1), torch.zeros(1), torch.ones(1, dtype=torch.bool))
+    mirrored = aug._joints(j[k:k + 1], torch.ones(1), torch.zeros(1), torch.ones(1, dtype=torch.bool), torch.ones(1))
     torch.testing.assert_close(mirrored[0, hl, 0], 2 * float(enc.centre_m[0]) - j[k, hr, 0], atol=1e-5, rtol=0)
     with pytest.raises(Exception, match="point-set model"):
         TrainConfig(model="mmpose", augment_drop=0.1)
+
+
+def test_scale_augmentation_scales_the_scene_about_the_box_centre(toy):
+    ds = toy(8)
+    cfg = TrainConfig(model="points", augment_scale=0.2, progress=False)
+    enc = PointEncoder().fit(ds)
+    aug = _PointAugment(cfg, enc, torch.Generator().manual_seed(0), "cpu")
+    x, j = torch.from_numpy(enc.encode(ds)), torch.from_numpy(ds.joints_m)
+    c, s, f, k = aug._draw(len(ds))
+    assert torch.equal(c, torch.ones(len(ds))) and not f.any()
+    assert (k >= 0.8).all() and (k <= 1.2).all() and k.std() > 0.01
+    xa, ja = aug._points(x, c, s, f, k), aug._joints(j, c, s, f, k)
+    centre = torch.from_numpy(enc.centre_m)
+    for i in range(len(ds)):
+        n = int(x[i, :, 6].sum())
+        p0 = x[i, :n, :3] * enc.scale_m + centre
+        p1 = xa[i, :n, :3] * enc.scale_m + centre
+        # every point-joint distance grows by the frame's factor; the other features are untouched
+        torch.testing.assert_close(torch.cdist(p1, ja[i].float()), k[i] * torch.cdist(p0, j[i].float()),
+                                   atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(xa[i, :, 3:], x[i, :, 3:])
+    torch.testing.assert_close(ja.mean(dim=(0, 1)) - centre, (k[:, None] * (j.mean(dim=1) - centre)).mean(0),
+                               atol=1e-4, rtol=1e-4)
+    with pytest.raises(Exception, match="augment_scale"):
+        TrainConfig(model="points", augment_scale=1.5)
 
 
 def test_cli_points_model_and_its_options(tmp_path, capsys, moving_recording):
