@@ -423,6 +423,7 @@ class _PointAugment:
         self.drop = float(cfg.augment_drop)
         self.scale = float(cfg.augment_scale)
         self.active = bool(self.angle or self.mirror or self.drop or self.scale)
+        self.chunk = max(1, int(cfg.chunk_frames))
         self.gen, self.device = gen, device
         if self.active:
             self.centre = torch.as_tensor(encoder.centre_m, dtype=torch.float32, device=device)
@@ -466,16 +467,20 @@ class _PointAugment:
             c, s, f, k = self._draw(idx.numel())
             xb = self._points(x[idx], c, s, f, k)
             return net.forward_standardised(xb), net.standardise(self._joints(joints_m[idx], c, s, f, k))
-        # one move per window, its frames together. Not one for the whole batch: batch norm would take
-        # a move shared by every frame of the batch out of the features, and the target could not follow
-        # (that trained to worse than the mean pose). A frame read by two windows is moved once for each.
+        # one move per run of consecutive windows (a batch is made of runs of ``chunk_frames``), its
+        # windows' frames together, and each of the run's frames encoded once: a move per window would
+        # encode a frame once for every window that reads it (N times the work). Not one move for the
+        # whole batch: batch norm would take a move shared by every frame of the batch out of the
+        # features, and the target could not follow (that trained to worse than the mean pose).
         w = windows[idx]
         b, n = w.shape
-        c, s, f, k = self._draw(b)
-        frames = self._points(x[w.reshape(-1)], c.repeat_interleave(n), s.repeat_interleave(n),
-                              f.repeat_interleave(n), k.repeat_interleave(n))
-        out = net.from_features(net.frame_features(frames).reshape(b, n, -1))
-        return out, net.standardise(self._joints(joints_m[idx], c, s, f, k))
+        run = torch.arange(b, device=w.device) // self.chunk
+        keys, where = torch.unique(run[:, None] * x.shape[0] + w, return_inverse=True)
+        frame, frame_run = keys % x.shape[0], keys // x.shape[0]
+        c, s, f, k = self._draw(int(run[-1]) + 1)
+        moved = self._points(x[frame], c[frame_run], s[frame_run], f[frame_run], k[frame_run])
+        out = net.from_features(net.frame_features(moved)[where])
+        return out, net.standardise(self._joints(joints_m[idx], c[run], s[run], f[run], k[run]))
 
 
 def _widen_bounds(encoder, shift_m: float) -> None:

@@ -131,6 +131,32 @@ def test_scale_augmentation_scales_the_scene_about_the_box_centre(toy):
         TrainConfig(model="points", augment_scale=1.5)
 
 
+def test_windowed_augmentation_moves_each_run_of_windows_as_one(toy):
+    """A batch's runs of ``chunk_frames`` windows each get one move for all their frames, each frame is
+    encoded once per run, and the result equals moving every window's frames by its run's move."""
+    ds = toy(12)
+    cfg = TrainConfig(model="points", window=3, chunk_frames=2, augment_scale=0.3, augment_rotate_deg=30,
+                      progress=False)
+    enc = PointEncoder().fit(ds)
+    net = PointNet(PointNetConfig(window=3, **TINY)).eval()
+    x, j = torch.from_numpy(enc.encode(ds)), torch.from_numpy(ds.joints_m)
+    windows = torch.from_numpy(np.array([[max(0, i - 2), max(0, i - 1), i] for i in range(12)]))
+    idx = torch.tensor([4, 5, 9, 10, 2])  # runs {4, 5}, {9, 10}, {2}: frames 3, 4 read by both windows of run 0
+    aug = _PointAugment(cfg, enc, torch.Generator().manual_seed(3), "cpu")
+    with torch.no_grad():
+        out, target = aug.forward(net, x, j, idx, windows)
+        c, s, f, k = _PointAugment(cfg, enc, torch.Generator().manual_seed(3), "cpu")._draw(3)
+        assert len(set(k.tolist())) == 3
+        for row, (i, r) in enumerate(zip(idx.tolist(), [0, 0, 1, 1, 2])):
+            w = windows[i]
+            n = len(w)
+            frames = aug._points(x[w], c[r].repeat(n), s[r].repeat(n), f[r].repeat(n), k[r].repeat(n))
+            want = net.from_features(net.frame_features(frames)[None])
+            torch.testing.assert_close(out[row], want[0], atol=1e-5, rtol=1e-5)
+            moved = aug._joints(j[i:i + 1], c[r:r + 1], s[r:r + 1], f[r:r + 1], k[r:r + 1])
+            torch.testing.assert_close(target[row], net.standardise(moved)[0])
+
+
 def test_cli_points_model_and_its_options(tmp_path, capsys, moving_recording):
     from fmcw.pointcloud import save_npz
 
