@@ -31,7 +31,7 @@ check: $(STAMP)
 
 # The main job end to end: a simulated two-radar capture of a person (the
 # paper's set-up) through the radar chain to point clouds and pictures, then
-# skeletons predicted from those clouds by mm-Pose trained on the simulated
+# skeletons predicted from those clouds by the point-set model trained on the simulated
 # dataset (generated once, cached), scored against the simulator's ground
 # truth; two people tracked (fmcw track) with one skeleton each (pose predict --tracks); and the same
 # network trained and scored on real MARS recordings.
@@ -47,21 +47,21 @@ demo: $(STAMP)
 	$(FMCW) plot $(DEMO)/sim/R-2/adc_data.bin --frame 20 --kind points --view side --position-m 0,0,1 --roll-deg -90 \
 		--no-peak-grouping -o $(DEMO)/r2_points.png
 	$(FMCW) plot $(DEMO)/r1_points.npz --overlay $(DEMO)/r2_points.npz --frames 20 --kind side -o $(DEMO)/both_radars_side.png
-	$(FMCW) pose train --data sim --parts train --epochs 5 --seed 0 -o $(DEMO)/mmpose_sim.pt
-	$(FMCW) pose predict $(DEMO)/mmpose_sim.pt $(DEMO)/r1_points.npz --r2 $(DEMO)/r2_points.npz \
+	$(FMCW) pose train --data sim --parts train --seed 0 -o $(DEMO)/pose_sim.pt
+	$(FMCW) pose predict $(DEMO)/pose_sim.pt $(DEMO)/r1_points.npz --r2 $(DEMO)/r2_points.npz \
 		--truth $(DEMO)/sim/skeleton.npz --figure $(DEMO)/sim_skeletons.png -o $(DEMO)/sim_skeletons.npz
 	$(FMCW) simulate --scene crowd --people 2 --frames 40 --seed 2 --scatterers 300 -o $(DEMO)/crowd --overwrite
 	$(FMCW) process $(DEMO)/crowd/R-1/adc_data.bin --position-m 0,0,1 --no-peak-grouping -o $(DEMO)/crowd_r1.npz
 	$(FMCW) process $(DEMO)/crowd/R-2/adc_data.bin --position-m 0,0,1 --roll-deg -90 --no-peak-grouping \
 		-o $(DEMO)/crowd_r2.npz
 	$(FMCW) track $(DEMO)/crowd_r1.npz --r2 $(DEMO)/crowd_r2.npz --truth $(DEMO)/crowd -o $(DEMO)/crowd_tracks.npz
-	$(FMCW) pose predict $(DEMO)/mmpose_sim.pt $(DEMO)/crowd_r1.npz --r2 $(DEMO)/crowd_r2.npz \
+	$(FMCW) pose predict $(DEMO)/pose_sim.pt $(DEMO)/crowd_r1.npz --r2 $(DEMO)/crowd_r2.npz \
 		--tracks $(DEMO)/crowd_tracks.npz --truth $(DEMO)/crowd/skeleton.npz -o $(DEMO)/crowd_skeletons.npz
 	$(FMCW) data path mars >/dev/null 2>&1 || $(FMCW) data fetch mars
-	$(FMCW) pose train --data mars --parts validate --epochs 5 --seed 0 -o $(DEMO)/mmpose_mars.pt
-	$(FMCW) pose evaluate $(DEMO)/mmpose_mars.pt --data mars --parts test --figures $(DEMO)/figures --overwrite --json
+	$(FMCW) pose train --data mars --parts validate --seed 0 -o $(DEMO)/pose_mars.pt
+	$(FMCW) pose evaluate $(DEMO)/pose_mars.pt --data mars --parts test --figures $(DEMO)/figures --overwrite --json
 	@echo "demo: 10 s live run (two emulated radars, the model trained above); open the address below to watch"
-	$(FMCW) live --model $(DEMO)/mmpose_sim.pt --source sim --duration-s 10 --port 8765 --record $(DEMO)/live --overwrite
+	$(FMCW) live --model $(DEMO)/pose_sim.pt --source sim --duration-s 10 --port 8765 --record $(DEMO)/live --overwrite
 	@echo "demo: outputs in $(DEMO)/"
 
 bench: $(STAMP)

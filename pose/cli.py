@@ -29,8 +29,8 @@ _SPLIT_CHOICES = ("time", "subject", "sequence")
 _TRAIN_EXAMPLE = """example:
   fmcw pose train --data mmpose-nlp --parts fit -o nlp.pt
   fmcw pose evaluate nlp.pt --data mmpose-nlp --parts holdout --align centroid
-  fmcw pose train --data mmpose-nlp --parts fit --model points --window 10 --max-minutes 45 -o nlp_p10.pt
-  (the point-set model over 10 frames: the most accurate measured, pose/RESULTS_NLP.md)
+  fmcw pose train --data mmpose-nlp --parts fit --window 10 -o nlp_p10.pt
+  (the default point-set model over 10 frames: the most accurate measured, pose/RESULTS_NLP.md)
 """
 
 
@@ -173,7 +173,8 @@ def register(sub) -> None:
     _add_data_args(data)
     _add_split_args(data)
     model.add_argument("--model", default=None, choices=_MODELS,
-                   help="network (default mmpose); temporal: causal multi-frame model over --window frames")
+                   help="network (default points: the point-set model, the most accurate measured; mmpose: the "
+                        "paper's forked CNN; temporal: its causal multi-frame form over --window frames)")
     model.add_argument("--window", type=int, default=None,
                    help="temporal and point-set models: frames per window, the newest and the ones before it "
                         "(default 10 for temporal, 1 for points)")
@@ -301,9 +302,6 @@ def register(sub) -> None:
 _TEMPORAL_OPTIONS = ("window", "pool", "temporal", "newest_features", "chunk_frames")
 #: Options of ``pose train`` that only the point-set model reads (``--window`` and ``--chunk-frames`` too).
 _POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop", "augment_scale")
-#: Training settings that differ by model when not given: the point-set model's measured best
-#: (a learning rate halved on plateaus, which needs the longer patience; pose/RESULTS_NLP.md).
-_MODEL_DEFAULTS = {"points": {"schedule": "plateau", "patience": 10}}
 #: Options that the temporal and the point-set models share.
 _WINDOW_OPTIONS = ("window", "chunk_frames")
 
@@ -311,12 +309,13 @@ _WINDOW_OPTIONS = ("window", "chunk_frames")
 def _train_settings(args) -> dict:
     """TrainConfig fields from the options, ``--preset`` applied (a conflicting explicit option is an error)."""
     from .errors import ParameterError
+    from .train import DEFAULT_MODEL, MODEL_DEFAULTS, OTHER_MODEL_DEFAULTS
 
     given = {"model": args.model, "order": args.order, "third": args.third, "batch_size": args.batch_size,
              "lr": args.lr, "weight_decay": args.weight_decay, "epochs": args.epochs, "patience": args.patience,
              "optimizer": args.optimizer, "schedule": args.schedule}
-    out = {"model": "mmpose", "order": "grid", "third": "power", "batch_size": 64, "lr": 1e-3, "weight_decay": 0.0,
-           "epochs": 30, "patience": 6, "target_scaling": "standard", "optimizer": "adam", "schedule": "constant"}
+    out = {"model": DEFAULT_MODEL, "order": "grid", "third": "power", "batch_size": 64, "lr": 1e-3,
+           "weight_decay": 0.0, "epochs": 30, "target_scaling": "standard", "optimizer": "adam"}
     if args.preset == "paper":
         for key, value in _PAPER.items():
             if key != "epochs" and given.get(key) is not None and given[key] != value:
@@ -325,8 +324,8 @@ def _train_settings(args) -> dict:
         out.update(_PAPER)
         epochs = given["epochs"] if given["epochs"] is not None else out["epochs"]
         out["patience"] = max(1, int(epochs))  # a fixed number of epochs, as the paper trains
-    for key, value in _MODEL_DEFAULTS.get(given["model"] or out["model"], {}).items():
-        out[key] = value  # the model's own best measured settings (pose/RESULTS_NLP.md), below explicit options
+    for key, value in MODEL_DEFAULTS.get(given["model"] or out["model"], OTHER_MODEL_DEFAULTS).items():
+        out.setdefault(key, value)  # the model's own best measured settings (pose/RESULTS_NLP.md), below explicit options
     out.update({k: v for k, v in given.items() if v is not None})
     for key in dict.fromkeys(_TEMPORAL_OPTIONS + _POINT_OPTIONS):  # a model's own options: refused for another
         value = getattr(args, key)

@@ -39,6 +39,13 @@ TARGET_SCALINGS = ("standard", "unit")
 #: Optimisers and learning-rate schedules of :class:`TrainConfig`.
 OPTIMIZERS = ("adam", "adamw")
 SCHEDULES = ("constant", "plateau")
+#: The network ``pose train`` trains when none is named: the point-set model, the most accurate measured on
+#: every dataset (pose/RESULTS.md, pose/RESULTS_NLP.md).
+DEFAULT_MODEL = "points"
+#: Training settings that differ by model when not given: the point-set model's measured best (a learning
+#: rate halved on plateaus, which needs the longer patience; pose/RESULTS_NLP.md); the others'.
+MODEL_DEFAULTS = {"points": {"schedule": "plateau", "patience": 10}}
+OTHER_MODEL_DEFAULTS = {"schedule": "constant", "patience": 6}
 
 
 @dataclass
@@ -47,7 +54,8 @@ class TrainConfig:
 
     Parameters
     ----------
-    model : {"mmpose", "mars", "mean"}
+    model : {"points", "mmpose", "temporal", "mars", "mean"}
+        Network (default :data:`DEFAULT_MODEL`, the point-set model).
     epochs : int
         Most epochs.
     batch_size : int
@@ -55,8 +63,10 @@ class TrainConfig:
         Adam learning rate.
     weight_decay : float
         Adam's L2 penalty.
-    patience : int
-        Early stopping: epochs without a better validation loss.
+    patience : int or None
+        Early stopping: epochs without a better validation loss (None: the
+        model's default, :data:`MODEL_DEFAULTS`: 10 for the point-set model, 6
+        for the others).
     seed : int
     order : str
         mm-Pose encoder point order (``"depth"``, ``"power"``, ``"grid"``; default
@@ -112,8 +122,9 @@ class TrainConfig:
     optimizer : {"adam", "adamw"}
         Adam with ``weight_decay`` as an L2 penalty in the gradient, or AdamW
         (decoupled weight decay).
-    schedule : {"constant", "plateau"}
-        Learning rate: constant, or halved after ``plateau_epochs`` epochs
+    schedule : {"constant", "plateau"} or None
+        None: the model's default (plateau for the point-set model, constant
+        for the others). Learning rate: constant, or halved after ``plateau_epochs`` epochs
         without a better validation loss. Neither depends on ``epochs``, so
         a run cut short (by ``max_minutes``) is reproduced by ``epochs``.
     plateau_epochs : int
@@ -142,12 +153,12 @@ class TrainConfig:
         ``s`` to hold the shifted points. 0 (default): off, as in the paper.
     """
 
-    model: str = "mmpose"
+    model: str = DEFAULT_MODEL
     epochs: int = 30
     batch_size: int = 64
     lr: float = 1e-3
     weight_decay: float = 0.0
-    patience: int = 6
+    patience: int | None = None
     seed: int = 0
     order: str = "grid"
     image_size: int = 16
@@ -166,7 +177,7 @@ class TrainConfig:
     target_scaling: str = "standard"
     max_points: int = 64
     optimizer: str = "adam"
-    schedule: str = "constant"
+    schedule: str | None = None
     plateau_epochs: int = 2
     augment_rotate_deg: float = 0.0
     augment_mirror: bool = False
@@ -178,6 +189,9 @@ class TrainConfig:
             self.window = 10 if self.model == "temporal" else 1
         if self.model not in MODELS:
             raise ParameterError(f"model = {self.model!r} is unknown; allowed: {sorted(MODELS)}")
+        for key, value in MODEL_DEFAULTS.get(self.model, OTHER_MODEL_DEFAULTS).items():
+            if getattr(self, key) is None:
+                setattr(self, key, value)
         if self.target_scaling not in TARGET_SCALINGS:
             raise ParameterError(f"target_scaling = {self.target_scaling!r} is unknown; allowed: {TARGET_SCALINGS}")
         if self.temporal not in TEMPORAL_KINDS:

@@ -210,11 +210,16 @@ def test_point_model_defaults_are_its_measured_recipe():
     s = settings("--model", "points", "--schedule", "constant", "--patience", "3")
     assert (s["schedule"], s["patience"]) == ("constant", 3)
     s = settings()
+    assert (s["model"], s["schedule"], s["patience"]) == ("points", "plateau", 10)
+    s = settings("--model", "mmpose")
     assert (s["model"], s["schedule"], s["patience"]) == ("mmpose", "constant", 6)
+    cfg = TrainConfig()
+    assert (cfg.model, cfg.schedule, cfg.patience, cfg.window) == ("points", "plateau", 10, 1)
+    assert (TrainConfig(model="temporal").schedule, TrainConfig(model="temporal").patience) == ("constant", 6)
 
 
-def test_windowed_augmentation_moves_each_window_on_its_own(toy):
-    # one move shared by a whole batch is invisible after batch norm: each window must get its own
+def test_windowed_augmentation_moves_each_run_of_windows_on_its_own(toy):
+    # one move shared by a whole batch is invisible after batch norm: each run of windows must get its own
     ds = toy(40)
     ds.sequence = np.zeros(len(ds), np.int64)
     ds.timestamp_s = np.arange(len(ds)) * 0.05
