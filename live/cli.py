@@ -5,7 +5,7 @@ Usage::
     fmcw live --model MODEL.pt [--source sim|emulated-board|emulated-dca1000|board|dca1000]
               [--replay PATH [--replay-r2 PATH] [--speed X] [--loop]]
               [--host 127.0.0.1] [--port 8765] [--no-web] [--duration-s S] [--record DIR] [--rerun TARGET]
-              [--backend auto|eager|torchscript|int8|lowrank|onnx] [--backend-from BENCH.json]
+              [--backend auto|eager|torchscript|int8|lowrank|onnx] [--backend-from BENCH.json] [--device auto|cpu|cuda]
               [--json] [--tracks] [--scene S --people N]
 
 Sources (R-1 and R-2 alike): ``sim`` the simulator in process (a person seen
@@ -58,6 +58,7 @@ LIVE_ENCODERS = ("mmpose-image", "point-set")
 def register(sub) -> None:
     from fmcw.cli.options import add_cfg_override_option, add_overwrite_option
     from fmcw.pointcloud import POWER_FIELDS
+    from pose.device import DEVICES
 
     p = sub.add_parser("live", help="live skeletons from two radars, shown on a web page",
                        description="Two radars (emulated, real or replayed) -> point clouds -> images -> CNN -> "
@@ -89,6 +90,9 @@ def register(sub) -> None:
     p.add_argument("--backend-from", default=None, metavar="BENCH.json",
                    help="use the backend that `fmcw bench e2e --json` chose")
     p.add_argument("--tolerance-cm", type=float, default=0.1, help="accuracy tolerance of --backend auto")
+    p.add_argument("--device", default="auto", choices=DEVICES,
+                   help="where the network runs: auto (a CUDA GPU when torch sees one, else the CPU), cpu or "
+                        "cuda; on a GPU the backend is eager")
     p.add_argument("--tolerance-s", type=float, default=0.025, help="R-1/R-2 association tolerance (s)")
     p.add_argument("--queue-frames", type=int, default=4, help="length of each stage's queue")
     p.add_argument("--power-field", default=None, choices=POWER_FIELDS)  # default: the model's own
@@ -169,9 +173,17 @@ def pick_backend(args, model, log=print):
     """``(name, predict, table)``: the backend asked for, or the fastest within tolerance (a quick check)."""
     import numpy as np
 
+    from fmcw.errors import ParameterError
+
     from .inference import backend_from_bench, build_backend, choose_backend, compare_backends
 
     shape = model.encoder.input_shape
+    device = getattr(args, "device_resolved", "cpu")
+    if device != "cpu":  # a GPU: the eager network there (the other backends are CPU builds)
+        if args.backend not in ("auto", "eager") or args.backend_from:
+            raise ParameterError(f"--device {args.device} runs the network on {device}, where only the eager "
+                                 f"backend runs; drop --backend/--backend-from or use --device cpu")
+        return "eager", build_backend("eager", model.net, shape, device=device), None
     if args.backend_from:
         name = backend_from_bench(args.backend_from)
         return name, build_backend(name, model.net, shape), None
@@ -306,12 +318,15 @@ def _handler(args) -> int:
         from pose.people import check_single_frame_model
 
         check_single_frame_model(model, f"--model {args.model}")
+    from pose.device import resolve_device
+
+    args.device_resolved = resolve_device(args.device)
     name, predict, table = pick_backend(args, model)
     if table:
         log("backends (batch 1, one thread): " + ", ".join(
             f"{k} {v['median_ms']:.2f} ms ({v['mean_abs_diff_cm']:.3f} cm)" if not v.get("error") else f"{k} n/a"
             for k, v in table.items()))
-    log(f"backend: {name}")
+    log(f"backend: {name}" + ("" if args.device_resolved == "cpu" else f" on {args.device_resolved}"))
     source = make_source(args)
     recorder = Recorder(args.record, source) if args.record else None
     if args.rerun:
@@ -359,6 +374,7 @@ def _handler(args) -> int:
                 signal.signal(signal.SIGTERM, previous)
     m = session.metrics()
     m["backend"] = name
+    m["device"] = args.device_resolved
     if table:
         m["backends"] = table
     if args.json:

@@ -237,12 +237,12 @@ class RollingWindow:
 
     _STEPS_KEPT = 32
 
-    def __init__(self, net, *, optimise: bool = False, period_s: float | None = None):
+    def __init__(self, net, *, optimise: bool = False, period_s: float | None = None, device: str = "cpu"):
         from pose.model import TemporalPredictor
 
         if period_s is not None and not float(period_s) > 0:
             raise ParameterError(f"period_s = {period_s!r} is outside the allowed range (0, inf)")
-        self.predictor = TemporalPredictor(net, optimise=optimise)
+        self.predictor = TemporalPredictor(net, optimise=optimise, device=device)
         self.period_s = None if period_s is None else float(period_s)
         self._last_t = None
         self._steps = []
@@ -284,15 +284,17 @@ class RollingWindow:
         return np.stack([self.predictor.step(frame) for frame in x]).astype(np.float32, copy=False)
 
 
-def build_backend(name: str, net, input_shape, *, threads: int = 1):
+def build_backend(name: str, net, input_shape, *, threads: int = 1, device: str = "cpu"):
     """A callable ``f(x) -> joints``: float32 ``(n, *input_shape)`` numpy in, float32 ``(n, 25, 3)`` out.
 
     For a temporal model, a :class:`RollingWindow` (a stream: each call moves the window on).
+    ``device`` other than ``"cpu"`` (a GPU, :func:`pose.device.resolve_device`) runs the network
+    there; only the ``eager`` backend can (the others are CPU builds).
 
     Raises
     ------
     ParameterError
-        Unknown ``name``, or one that cannot run this kind of model.
+        Unknown ``name``, or one that cannot run this kind of model, or on this device.
     ImportError, RuntimeError
         The backend cannot be built here (e.g. onnxruntime missing).
     """
@@ -300,12 +302,16 @@ def build_backend(name: str, net, input_shape, *, threads: int = 1):
 
     if name not in BACKENDS:
         raise ParameterError(f"backend = {name!r} is not one of {BACKENDS}")
+    if device != "cpu" and name != "eager":
+        raise ParameterError(f"backend = {name!r} runs on the CPU; on {device!r} only the eager backend runs")
     if _is_temporal(net):
         if name not in TEMPORAL_BACKENDS:
             raise ParameterError(f"backend = {name!r} cannot run a temporal model; its backends are "
                                  f"{TEMPORAL_BACKENDS}")
-        return RollingWindow(net.eval(), optimise=name == "int8")
+        return RollingWindow(net.eval(), optimise=name == "int8", device=device)
     net = net.eval()
+    if device != "cpu":
+        return _device_backend(net.to(device), device)
     example = torch.zeros((1, *input_shape), dtype=torch.float32)
     if name == "onnx":
         return _onnx_backend(net, example, threads)
@@ -321,6 +327,18 @@ def build_backend(name: str, net, input_shape, *, threads: int = 1):
     def run(x):
         with torch.inference_mode():
             return module(torch.from_numpy(np.ascontiguousarray(x, np.float32))).numpy()
+
+    return run
+
+
+def _device_backend(net, device):
+    """``f(x)`` running ``net`` on ``device``: numpy in, numpy out (the copies both ways are part of the call)."""
+    import torch
+
+    def run(x):
+        with torch.inference_mode():
+            x = torch.from_numpy(np.ascontiguousarray(x, np.float32)).to(device)
+            return net(x).cpu().numpy()
 
     return run
 

@@ -532,6 +532,9 @@ class TemporalPredictor:
         Run int8 linear layers (dynamic quantisation; the GRU too) and the
         two parts traced and frozen with TorchScript: faster on a CPU, an
         approximation of the float network (``fmcw bench pose`` measures both).
+    device : {"cpu", "cuda"}
+        Where the network runs (the cached window stays there too); skeletons
+        come back as numpy arrays either way. ``optimise`` is CPU-only.
 
     Examples
     --------
@@ -542,12 +545,15 @@ class TemporalPredictor:
     (25, 3)
     """
 
-    def __init__(self, model, *, optimise: bool = False):
+    def __init__(self, model, *, optimise: bool = False, device: str = "cpu"):
         net = getattr(model, "net", model)
         if not isinstance(net, WindowNet):
             raise ParameterError("TemporalPredictor needs a temporal model or a point-set model, "
                                  f"got {type(net).__name__}")
-        self.net = net.eval()
+        if optimise and device != "cpu":
+            raise ParameterError(f"the optimised (int8, TorchScript) predictor runs on the CPU, not on {device!r}")
+        self.device = device
+        self.net = net.eval().to(device)
         self.encoder = getattr(model, "encoder", None)
         self._frame_fn, self._window_fn = self.net.frame_features, self.net.from_features
         if optimise:
@@ -567,7 +573,7 @@ class TemporalPredictor:
     @torch.inference_mode()
     def step(self, frame_input) -> np.ndarray:
         """Skeleton ``(25, 3)`` float32 metres of the newest frame from its encoding (``net.frame_shape``)."""
-        x = torch.as_tensor(np.asarray(frame_input, np.float32))
+        x = torch.as_tensor(np.asarray(frame_input, np.float32)).to(self.device)
         if x.dim() == len(self.net.frame_shape):
             x = x[None]
         f = self._frame_fn(x)[0]
@@ -578,7 +584,7 @@ class TemporalPredictor:
         self._size = min(self._size + 1, self.window)
         z = self._window_fn(self._feats[None])
         out = (z * self.net.target_scale + self.net.target_mean).reshape(-1, 3)
-        return out.numpy().astype(np.float32)
+        return out.cpu().numpy().astype(np.float32)
 
     def step_clouds(self, cloud_xy, cloud_xz=None) -> np.ndarray:
         """Encode one frame's cloud(s) (``(n, 5)`` arrays, :data:`pose.data.CLOUD_COLUMNS`) and :meth:`step`."""

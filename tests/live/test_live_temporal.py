@@ -90,8 +90,33 @@ def test_cli_live_with_a_temporal_checkpoint(temporal_path, tmp_path):
     assert r.returncode == 0, r.stderr
     m = json.loads(r.stdout)
     assert m["skeletons"] == 12 and m["backend"] in TEMPORAL_BACKENDS and set(m["backends"]) == set(TEMPORAL_BACKENDS)
+    assert m["device"] == "cpu"  # --device auto without a GPU
     r = _fmcw(*common, "--backend", "lowrank")
     assert r.returncode == 2 and "temporal model" in r.stderr and r.stderr.count("\n") == 1
+    import torch
+
+    if not torch.cuda.is_available():
+        r = _fmcw(*common, "--device", "cuda")
+        assert r.returncode == 2 and "no CUDA GPU" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_device_backends_give_the_cpu_networks_skeletons(temporal, tiny_model_path):
+    """The GPU path (numpy in, the network on the device, numpy out) run on the CPU device gives the same
+    skeletons as the CPU backends; CPU-only builds are refused on another device."""
+    from pose.checkpoint import load_checkpoint
+    from pose.inference import _device_backend
+
+    x = _frames(5)
+    on_device = RollingWindow(temporal.net, device="cpu")
+    np.testing.assert_allclose(on_device(x), RollingWindow(temporal.net)(x), atol=1e-6)
+    model = load_checkpoint(tiny_model_path)
+    frames = _frames(3)
+    np.testing.assert_allclose(_device_backend(model.net, "cpu")(frames),
+                               build_backend("eager", model.net, model.encoder.input_shape)(frames), atol=1e-6)
+    with pytest.raises(Exception, match="only the eager backend"):
+        build_backend("int8", model.net, model.encoder.input_shape, device="cuda")
+    with pytest.raises(Exception, match="runs on the CPU"):
+        RollingWindow(temporal.net, optimise=True, device="cuda")
 
 
 def test_bench_e2e_times_the_temporal_model(small_cfg, tiny_model_path, temporal_path, tmp_path):
