@@ -87,7 +87,7 @@ class LiveSession:
     tolerance_s : float
         Association tolerance of R-1 and R-2 frames.
     queue_frames : int
-        Length of each queue.
+        Length of each queue (the associator keeps twice as many unpaired frames per radar, at least 8).
     power_field : str, optional
         Point field feeding the images' power channel (default the model's own, from its provenance:
         :func:`fmcw.provenance.pose_power_field`).
@@ -127,7 +127,9 @@ class LiveSession:
             from pose.people import model_centre_xy_m
 
             self.people_centre_xy_m = model_centre_xy_m(model)
-        self.associator = Associator(tolerance_s)
+        # unpaired frames kept per radar: as many as two of its queues hold, so that one radar's chain
+        # running ahead of the other's (a warm-up, a busy core) by a queue's worth loses no pair
+        self.associator = Associator(tolerance_s, max_pending=max(8, 2 * int(queue_frames)))
         self.queues = {"in_R-1": DropOldestQueue(queue_frames, "in_R-1"),
                        "in_R-2": DropOldestQueue(queue_frames, "in_R-2"),
                        "assoc": DropOldestQueue(2 * queue_frames, "assoc", key=lambda item: item[0].radar),

@@ -235,7 +235,10 @@ def compress_checkpoint(model, train, val=None, *, output, source=None, conv_ran
 
     name = str(source) if source is not None else "the model"
     if not isinstance(model.net, (MmPoseNet, TemporalNet)):
-        raise ParameterError(f"{name} is not an mm-Pose or temporal model: only their networks are compressed")
+        extra = (f" ({count_parameters(model.net):,} parameters: small already, see `fmcw bench pose`)"
+                 if model.kind == "points" else "")
+        raise ParameterError(f"{name} is a {model.kind} model{extra}; `pose compress` factorises the mm-Pose "
+                             "and temporal networks only")
     if int(calibration_frames) < 1:
         raise ParameterError(f"--calibration-frames = {calibration_frames} must be >= 1")
     if len(train) < 1:

@@ -88,3 +88,20 @@ def test_associator_bad_input():
         Associator(float("nan"))
     with pytest.raises(ParameterError, match="radar"):
         Associator(0.01).add("R-3", 0.0, None)
+
+
+def test_one_radar_a_queue_ahead_loses_no_pair_when_pending_holds_two_queues():
+    """R-1's chain 12 frames ahead of R-2's (R-2 warming up): the session's associator, sized by its
+    queues (64 frames: 128 pending), pairs every frame; the old fixed 8 lost the first 4 of each radar."""
+    from live.associate import Associator
+
+    def offer(a):
+        got = [a.add("R-1", 0.05 * k, k) for k in range(12)] + [a.add("R-2", 0.05 * k + 0.001, k) for k in range(12)]
+        return [p for p in got if p is not None]
+
+    small = Associator(0.025, max_pending=8)
+    assert [p[0] for p in offer(small)] == list(range(4, 12))
+    small.flush()  # R-2's first 4 never find a partner: counted at the end of the run
+    assert small.unmatched == {"R-1": 4, "R-2": 4}
+    sized = Associator(0.025, max_pending=2 * 64)
+    assert [p for p in offer(sized)] == [(k, k) for k in range(12)] and sized.unmatched == {"R-1": 0, "R-2": 0}

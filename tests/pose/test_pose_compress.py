@@ -114,7 +114,14 @@ def test_compress_cli(tmp_path, capsys, moving_recording):
     rec = tmp_path / "rec.npz"
     moving_recording(rec, n=50, points=15, velocity=False)
     full = tmp_path / "full.pt"
-    assert main(["pose", "train", "--data", str(rec), "--epochs", "1", "--quiet", "-o", str(full)]) == 0
+    points = tmp_path / "points.pt"
+    assert main(["pose", "train", "--data", str(rec), "--epochs", "1", "--quiet", "-o", str(points)]) == 0
+    capsys.readouterr()
+    assert main(["pose", "compress", str(points), "--data", str(rec), "-o", str(tmp_path / "x.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "is a points model" in err and "parameters" in err and err.count("\n") == 1
+    assert main(["pose", "train", "--data", str(rec), "--model", "mmpose", "--epochs", "1", "--quiet",
+                 "-o", str(full)]) == 0
     capsys.readouterr()
     small = tmp_path / "small.pt"
     assert main(["pose", "compress", str(full), "--data", str(rec), "--dense-rank", "32", "--conv-ranks", "0,0,8",
