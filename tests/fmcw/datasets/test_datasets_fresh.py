@@ -99,7 +99,7 @@ def test_modified_file_warns_and_strict_data_refuses(data_dir, tmp_path, monkeyp
     # `data verify` says which files differ
     assert main(["data", "verify", "mars"]) == 1
     out = capsys.readouterr().out
-    assert f"mismatch   {SUBSET[0]}" in out and f"missing    woutlier/subject3/radar_data_test.csv" in out
+    assert f"mismatch   {SUBSET[0]}" in out and "missing    woutlier/subject3/radar_data_test.csv" in out
 
 
 def test_digest_cache_hashes_a_file_once_until_it_changes(tmp_path, monkeypatch):
