@@ -153,11 +153,11 @@ def resolve_settings(cfg, *, range_window="blackman", doppler_window="hann", n_r
     n_loops, n_tx, n_rx, n_samples = timing.n_loops, timing.n_tx, adc.n_rx, adc.n_samples
     nv = n_tx * n_rx
     complex_adc = adc.complex_adc
-    n_rfft = cfg.range_fft_size if n_range_fft is None else int(n_range_fft)
+    n_rfft = adc.range_fft_size if n_range_fft is None else int(n_range_fft)
     if n_rfft < n_samples:
         raise ParameterError(f"n_range_fft = {n_rfft} is outside the allowed range [{n_samples}, inf] (n_samples)")
     n_range = n_rfft if complex_adc else n_rfft // 2
-    n_dop = cfg.doppler_fft_size if n_doppler_fft is None else int(n_doppler_fft)
+    n_dop = cfg.tdm.doppler_fft_size if n_doppler_fft is None else int(n_doppler_fft)
     if n_dop < n_loops or not is_power_of_two(n_dop) or n_dop < 2:
         raise ParameterError(f"n_doppler_fft = {n_dop} must be a power of two >= n_loops = {n_loops} (and >= 2)")
 

@@ -391,7 +391,7 @@ def record_handler(args) -> int:
     cfg = _load_cfg(args.cfg)
     board = None
     if args.port:
-        lvds = cfg.lvds_stream
+        lvds = cfg.layout.lvds_stream
         if lvds is not None and not lvds.get("data_format"):
             print("warning: the profile's lvdsStreamCfg sends no ADC data over LVDS (dataFmt 0): "
                   "the DCA1000 will receive nothing from the demo firmware", file=sys.stderr)

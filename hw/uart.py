@@ -389,8 +389,8 @@ def _cfg_bins(cfg):
     if cfg is None:
         return None, None
     try:
-        n_range = cfg.range_fft_size if cfg.complex_adc else cfg.range_fft_size // 2
-        return n_range, cfg.doppler_fft_size
+        n_range = cfg.adc.range_fft_size if cfg.complex_adc else cfg.adc.range_fft_size // 2
+        return n_range, cfg.tdm.doppler_fft_size
     except ConfigError:  # advanced frame: no single frame geometry
         return None, None
 

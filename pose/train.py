@@ -219,7 +219,7 @@ def _sim_provenance(meta: dict) -> dict:
     spec = meta.get("spec") or {}
     r1, r2 = paper_radars()
     return {"peak_grouping": bool(spec.get("peak_grouping", False)),
-            "clutter_removal": bool(RadarConfig.default().clutter_removal),
+            "clutter_removal": bool(RadarConfig.default().processing.clutter_removal),
             "mounting": mounting_record(r1.mounting), "mounting_r2": mounting_record(r2.mounting),
             "power_field": DEFAULT_POWER_FIELD,  # pose.data.sim loads its recordings with the default
             "note": "simulated: fmcw.chain on the packaged mm-Pose profile"}

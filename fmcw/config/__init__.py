@@ -2,7 +2,7 @@
 
 >>> from fmcw.config import RadarConfig, load_config
 >>> cfg = load_config(None)          # the packaged mm-Pose AWR1642 profile
->>> round(cfg.bandwidth_hz / 1e9, 2), round(cfg.frame_rate_hz)
+>>> round(cfg.bandwidth_hz / 1e9, 2), round(cfg.tdm.frame_rate_hz)
 (3.07, 20)
 """
 

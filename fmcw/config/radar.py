@@ -1,19 +1,21 @@
 """TI mmWave CLI chirp profiles (``.cfg``) as a frozen, resolved :class:`RadarConfig`.
 
-Two parts: the codec (:mod:`.codec`, with every command's fields, TI units,
+Two steps: the codec (:mod:`.codec`, with every command's fields, TI units,
 SI scales and ranges stated once in :mod:`._schema`) turns text into typed
-:class:`~fmcw.config.codec.Command` objects and back; the resolver
-(:mod:`.resolved`) checks them against each other and the device and
-derives every quantity once. A :class:`RadarConfig` holds the commands and
-those quantities as plain attributes: reading ``cfg.range_resolution_m``
-costs an attribute lookup, not a scan of the commands.
+:class:`~fmcw.config.codec.Command` objects and back; :func:`.resolved.resolve`
+checks them against each other and the device and builds the profile's
+declared parts once (``cfg.layout``, ``cfg.tdm``, ``cfg.profile``,
+``cfg.sweep``, ``cfg.adc``, ``cfg.timing``, ``cfg.processing``: frozen,
+typed dataclasses). Nothing reads the commands again after that.
 """
 
 from __future__ import annotations
 
 import os
 import warnings as _warnings
-from dataclasses import FrozenInstanceError
+import difflib
+import operator
+from dataclasses import FrozenInstanceError, fields
 from importlib import resources
 
 from ..boards import SPEED_OF_LIGHT_MPS
@@ -43,8 +45,14 @@ from .resolved import (
     MultiObjBeamForming,
     PeakGrouping,
     Profile,
-    Resolver,
+    Refusal,
     SubFrame,
+    Layout,
+    Tdm,
+    Sweep,
+    PARTS,
+    Resolved,
+    resolve,
 )
 
 __all__ = [
@@ -64,6 +72,9 @@ __all__ = [
     "Processing",
     "Timing",
     "Adc",
+    "Layout",
+    "Tdm",
+    "Sweep",
     "ConfigWarning",
     "DEFAULT_PROFILE",
     "MAX_FILE_BYTES",
@@ -108,18 +119,26 @@ class RadarConfig:
     :class:`Command` objects (what :attr:`commands` holds), so a profile
     can also be assembled in code.
 
-    A RadarConfig is frozen. Its derived quantities (:data:`DERIVED
-    <fmcw.config.resolved.DERIVED>`: ``n_tx, n_rx, n_loops, n_samples,
-    tx_order, rx_channels, range_resolution_m, max_range_m,
-    max_velocity_mps, velocity_resolution_mps, bandwidth_hz,
-    chirp_period_s, frame_period_s, frame_bytes, complex_adc, adc_bits,
-    iq_swap, cfar_range, cfar_doppler, peak_grouping, aoa_fov,
-    cfar_fov_range_m, clutter_removal, ...``; each documented on
-    :class:`~fmcw.config.resolved.Resolver`) are computed at construction
-    and are plain attributes. One this profile cannot have (the frame
-    quantities of an advanced frame, the profile quantities of a frame that
-    mixes profiles) raises its :class:`~fmcw.errors.ConfigError` when read.
-    A processing command the profile lacks reads as ``None``.
+    A RadarConfig is frozen. At construction its commands are validated and
+    its declared parts built, once (:func:`~fmcw.config.resolved.resolve`):
+    :attr:`layout` (:class:`Layout`: channels, ADC format), :attr:`tdm`
+    (:class:`Tdm`: the frame's chirp sequence), :attr:`profile`,
+    :attr:`sweep` (:class:`Sweep`: the RF chirp and its resolutions),
+    :attr:`adc` (:class:`Adc`), :attr:`timing` (:class:`Timing`) and
+    :attr:`processing` (:class:`Processing`), plus the typed views
+    :attr:`profiles`, :attr:`chirps`, :attr:`frame`, :attr:`advanced_frame`,
+    :attr:`subframes`. A profile that is malformed or inconsistent raises its
+    :class:`~fmcw.errors.ConfigError` there, when it is loaded. A part a valid
+    profile cannot have (the frame parts of an advanced frame, the profile
+    parts of a frame that mixes profiles, the timing of a chirp on several
+    TX) raises the ConfigError decided at construction each time it is read.
+    A name that is neither raises AttributeError, naming the part that holds
+    a field of that name.
+
+    The quantities of :attr:`SUMMARY_KEYS` (``n_tx, n_rx, n_loops,
+    n_samples, range_resolution_m, frame_bytes, ...``: the keys of
+    ``fmcw config show --json``) are also read-only attributes, each the
+    field of one part (:data:`ALIASES`).
 
     Parameters
     ----------
@@ -167,20 +186,24 @@ class RadarConfig:
             kept.append(c)
         kept.sort(key=lambda c: _schema.rank(c.name))  # stable: keeps order within a name
         device = device_key(device)
-        resolver = Resolver(kept, source, device)
-        values, errors = resolver.resolve()
+        resolved = resolve(kept, source, device)
         state = self.__dict__
-        state.update(values)
-        state.update(source=source, device=device, commands=tuple(kept), warnings=list(warnings) + resolver.notes,
-                     _parse_notes=tuple(warnings), _errors=errors)
+        refused = {}
+        for name in _RESOLVED_NAMES:
+            value = getattr(resolved, name)
+            if isinstance(value, Refusal):
+                refused[name] = value
+            else:
+                state[name] = value
+        state.update(source=source, device=device, commands=tuple(kept),
+                     warnings=list(warnings) + list(resolved.notes), _parse_notes=tuple(warnings), _refused=refused)
 
     def __getattr__(self, name):
-        # only reached for a name that is not an attribute: a quantity this profile cannot have
-        errors = self.__dict__.get("_errors")
-        if errors is not None and name in errors:
-            e = errors[name]
-            raise ConfigError(e.message, source=e.source, line=e.line, command=e.command, field=e.field)
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        # only reached for a name that is not an attribute: a part this profile cannot have, or an unknown name
+        refused = self.__dict__.get("_refused")
+        if refused is not None and name in refused:
+            raise refused[name].error()
+        raise AttributeError(_unknown_attribute(type(self).__name__, name))
 
     def __setattr__(self, name, value):
         raise FrozenInstanceError(f"RadarConfig is frozen: cannot set {name!r}; make a variant with replace()")
@@ -189,12 +212,10 @@ class RadarConfig:
         raise FrozenInstanceError(f"RadarConfig is frozen: cannot delete {name!r}")
 
     def __dir__(self):
-        return sorted(set(super().__dir__()) | set(self.__dict__.get("_errors", ())))
+        return sorted(set(super().__dir__()) | set(self.__dict__.get("_refused", ())))
 
     def __reduce__(self):
         return (_rebuild, (self.commands, self.source, self.device, self._parse_notes))
-
-    # ---------------------------------------------------------- constructors
 
     # ---------------------------------------------------------- constructors
 
@@ -325,18 +346,20 @@ class RadarConfig:
 
         Equals :attr:`range_resolution_m` when ``n_fft == n_samples``.
         """
-        n_fft = self.range_fft_size if n_fft is None else int(n_fft)
-        return self.sample_rate_hz * SPEED_OF_LIGHT_MPS / (2.0 * abs(self.slope_hz_per_s) * n_fft)
+        adc = self.adc
+        n_fft = adc.range_fft_size if n_fft is None else int(n_fft)
+        return adc.sample_rate_hz * SPEED_OF_LIGHT_MPS / (2.0 * abs(self.sweep.slope_hz_per_s) * n_fft)
 
     def velocity_bin_mps(self, n_fft=None) -> float:
-        """m/s per Doppler-FFT bin, lambda / (2 n_fft n_tx Tc) (``n_fft`` default :attr:`doppler_fft_size`)."""
-        n_fft = self.doppler_fft_size if n_fft is None else int(n_fft)
-        return self.wavelength_m / (2.0 * n_fft * self.n_tx * self.chirp_period_s)
+        """m/s per Doppler-FFT bin, lambda / (2 n_fft n_tx Tc) (``n_fft`` default ``tdm.doppler_fft_size``)."""
+        tdm, sweep = self.tdm, self.sweep
+        n_fft = tdm.doppler_fft_size if n_fft is None else int(n_fft)
+        return sweep.wavelength_m / (2.0 * n_fft * tdm.n_tx * sweep.chirp_period_s)
 
     def _plain(self):
         """Raise the refusal of an advanced frame (the frame quantities are not defined)."""
         if self.is_advanced:
-            self.n_loops  # raises the resolver's ConfigError
+            self.tdm  # raises the refusal decided at construction
 
     # ------------------------------------------------------------- variants
 
@@ -496,14 +519,56 @@ class RadarConfig:
                     out["subframes"].append(self.subframe(k).summary())
                 except FmcwError as exc:
                     out["subframes"].append({"error": str(exc)})
-        out["cfar_range_threshold_db"] = _get(lambda: self.cfar_range.threshold_db)
-        out["cfar_doppler_threshold_db"] = _get(lambda: self.cfar_doppler.threshold_db)
-        out["clutter_removal"] = self.clutter_removal
+        out["cfar_range_threshold_db"] = _get(lambda: self.processing.cfar_range.threshold_db)
+        out["cfar_doppler_threshold_db"] = _get(lambda: self.processing.cfar_doppler.threshold_db)
+        out["clutter_removal"] = _get(lambda: self.processing.clutter_removal)
         out["unknown_commands"] = [c.name for c in self.unknown_commands]
         out["warnings"] = list(self.warnings)
         return out
 
 
+
+
+#: What :func:`~fmcw.config.resolved.resolve` gives a RadarConfig: the parts and the typed views.
+_RESOLVED_NAMES = tuple(f.name for f in fields(Resolved) if f.name != "notes")
+
+#: Each quantity of :attr:`RadarConfig.SUMMARY_KEYS` (``fmcw config show``'s keys) is a read-only attribute:
+#: the field of that name of this part.
+ALIASES = {
+    "n_tx": "tdm", "n_rx": "layout", "n_virtual": "tdm", "tx_order": "timing", "rx_channels": "layout",
+    "n_loops": "tdm", "n_samples": "adc", "chirps_per_frame": "tdm", "start_frequency_hz": "sweep",
+    "slope_hz_per_s": "sweep", "sample_rate_hz": "adc", "idle_time_s": "profile", "adc_start_time_s": "profile",
+    "ramp_end_time_s": "profile", "bandwidth_hz": "sweep", "center_frequency_hz": "sweep",
+    "wavelength_m": "sweep", "range_resolution_m": "sweep", "max_range_m": "sweep", "chirp_period_s": "sweep",
+    "max_velocity_mps": "sweep", "velocity_resolution_mps": "sweep", "frame_period_s": "tdm",
+    "active_frame_time_s": "tdm", "duty_cycle": "tdm", "frame_bytes": "adc", "complex_adc": "layout",
+    "adc_bits": "layout", "iq_swap": "layout", "rx_gain_db": "sweep",
+}
+
+
+def _alias(name, part):
+    return property(operator.attrgetter(f"{part}.{name}"), doc=f"``cfg.{part}.{name}``")
+
+
+for _name, _part_name in ALIASES.items():
+    setattr(RadarConfig, _name, _alias(_name, _part_name))
+del _name, _part_name
+
+_PART_TYPES = {"layout": Layout, "tdm": Tdm, "profile": Profile, "sweep": Sweep, "adc": Adc, "timing": Timing,
+               "processing": Processing}
+
+
+def _unknown_attribute(owner, name) -> str:
+    """The AttributeError message for ``name``: the parts that hold a field of that name, or close names."""
+    holders = [part for part, kind in _PART_TYPES.items() if name in {f.name for f in fields(kind)}]
+    if holders:
+        where = " or ".join(f"cfg.{part}.{name}" for part in holders)
+        return f"{owner!r} object has no attribute {name!r}; it is a field of a profile part: {where}"
+    known = set(dir(RadarConfig)) | set(_RESOLVED_NAMES)
+    close = difflib.get_close_matches(name, sorted(n for n in known if not n.startswith("_")), n=3)
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    return (f"{owner!r} object has no attribute {name!r}{hint} (the profile's parts: "
+            f"{', '.join(PARTS)})")
 
 
 def _rebuild(commands, source, device, notes):

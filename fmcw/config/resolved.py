@@ -1,19 +1,19 @@
-"""The resolved profile: every derived quantity of a chirp profile, computed once.
+"""The resolved profile: a chirp profile's declared parts, each computed once at construction.
 
-:class:`Resolver` takes the typed commands of the codec (:mod:`.codec`),
-indexes them (by name, profiles by id, chirps by index: linear in the
-commands), checks them against each other and against the device limits,
-and derives the quantities in SI units. :class:`~fmcw.config.RadarConfig`
-runs it once at construction and keeps the results as plain attributes
-(:data:`DERIVED` names them); a quantity that this profile cannot have (the
-frame quantities of an advanced frame, the profile quantities of a frame
-that mixes profiles, the TDM order of a chirp on several TX) keeps its
-:class:`~fmcw.errors.ConfigError`, raised on access.
+:func:`resolve` takes the typed commands of the codec (:mod:`.codec`), indexes them (by name, profiles by id,
+chirps by index: linear in the commands), checks them against each other and against the device limits, and
+builds the parts in SI units, eagerly: :class:`Layout` (channels and the ADC data format), :class:`Tdm` (the
+frame's chirp sequence), :class:`Sweep` (the RF chirp and what it resolves), :class:`Adc`, :class:`Timing` and
+:class:`Processing`, besides the typed views of the commands themselves (:class:`Profile`, :class:`Frame`, ...).
+A profile the board refuses raises its :class:`~fmcw.errors.ConfigError` here, at load. A part that a valid
+profile cannot have (the frame parts of an advanced frame, the profile parts of a frame that mixes profiles, the
+TDM order of a chirp on several TX) is kept as its refusal (:class:`Refusal`), decided here and raised whenever
+the part is read.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -24,8 +24,10 @@ from .codec import Command
 from .devices import get_device
 
 __all__ = [
-    "Resolver",
-    "DERIVED",
+    "resolve",
+    "Resolved",
+    "Refusal",
+    "PARTS",
     "Profile",
     "Chirp",
     "Frame",
@@ -39,6 +41,9 @@ __all__ = [
     "Processing",
     "Timing",
     "Adc",
+    "Layout",
+    "Tdm",
+    "Sweep",
 ]
 
 _TIME_TOL_S = 1e-9  # TI timing fields have a 10 ns LSB
@@ -242,6 +247,64 @@ class AoaFov:
 
 
 @dataclass(frozen=True)
+class Layout:
+    """The channels and the ADC data format as one typed part (``cfg.layout``): what every frame of the profile
+    shares, so an advanced frame has it too (channelCfg, adcCfg, adcbufCfg, lowPower, lvdsStreamCfg)."""
+
+    tx_enabled: tuple  # 0-based TX antennas enabled by channelCfg
+    rx_channels: tuple  # 0-based enabled RX channels
+    n_rx: int
+    complex_adc: bool  # complex (I and Q) ADC data: adcbufCfg adcOutputFmt 0
+    adc_output_format: str  # adcCfg: "real", "complex1x" or "complex2x"
+    adc_bits: int
+    iq_swap: bool  # Q before I in the data: adcbufCfg SampleSwap 1
+    channel_interleave: bool  # interleaved RX channels: adcbufCfg ChanInterleave 0
+    bytes_per_sample: int  # one sample of one RX in the DCA1000 stream: 4 complex, 2 real
+    low_power_adc: bool
+    lvds_stream: dict | None  # lvdsStreamCfg: {"header", "data_format", "software"}, None without one
+
+
+@dataclass(frozen=True)
+class Tdm:
+    """The plain frame's chirp sequence as one typed part (``cfg.tdm``): TDM slots (the chirps of one loop) and
+    their TX masks, loops, virtual channels, the frame period and the time spent chirping. Defined for a frame
+    that mixes profiles too; an advanced frame has it per subframe (``cfg.subframe(k).tdm``)."""
+
+    n_tx: int  # TDM slots: chirpEndIdx - chirpStartIdx + 1
+    tx_masks: tuple  # TX bit mask (bit 0 = TX1) of each slot
+    n_virtual: int  # n_tx x n_rx
+    n_loops: int
+    chirps_per_frame: int
+    doppler_fft_size: int  # the TI demos' Doppler-FFT length: the next power of two >= n_loops
+    frame_period_s: float
+    frame_rate_hz: float
+    active_frame_time_s: float  # sum over the frame's chirps of idle + ramp end (TI's "Frame time (total)")
+    duty_cycle: float  # active frame time / frame period
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The frame's RF chirp and what it resolves as one typed part (``cfg.sweep``), from the one profile the
+    frame's chirps use (SI units)."""
+
+    start_frequency_hz: float
+    slope_hz_per_s: float
+    sampling_time_s: float  # N / Fs
+    bandwidth_hz: float  # sampled: slope x N / Fs
+    ramp_bandwidth_hz: float  # whole sweep: slope x rampEndTime (TI's "Total BW")
+    center_frequency_hz: float  # start + slope x (adcStartTime + N / (2 Fs))
+    wavelength_m: float  # at the centre frequency
+    rx_gain_db: int
+    tx_out_power_backoff: int  # profileCfg txOutPower (TI's backoff code)
+    chirp_period_s: float  # idle + ramp end
+    range_resolution_m: float  # c / (2 B)
+    max_range_m: float  # Fs c / (2 S) complex, half of that real
+    max_velocity_mps: float  # lambda / (4 n_tx Tc)
+    velocity_resolution_mps: float  # lambda / (2 n_loops n_tx Tc)
+    ramp_frame_time_s: float  # chirps per frame x ramp end (TI's "Frame time (active)")
+
+
+@dataclass(frozen=True)
 class Timing:
     """The frame's timing as one typed part (``cfg.timing``): loops, TDM slots and their order, chirp and frame
     periods, the chirp's own times (SI units). A profile whose frame has no single timing (an advanced frame)
@@ -262,9 +325,9 @@ class Timing:
 
 @dataclass(frozen=True)
 class Adc:
-    """The ADC data as one typed part (``cfg.adc``): samples and rate, receivers, complex or real, bits, I/Q
-    swap and bytes per sample (what a frame takes is ``cfg.frame_bytes``: it also depends on the frame). An
-    advanced frame has it per subframe (``cfg.subframe(k).adc``)."""
+    """The ADC data of the frame as one typed part (``cfg.adc``): samples and rate, receivers, complex or real,
+    bits, I/Q swap, bytes per sample, per chirp and per frame, and the TI demos' range-FFT length. An advanced
+    frame has it per subframe (``cfg.subframe(k).adc``)."""
 
     n_samples: int
     sample_rate_hz: float
@@ -274,6 +337,9 @@ class Adc:
     adc_bits: int
     iq_swap: bool
     bytes_per_sample: int
+    range_fft_size: int  # the next power of two >= n_samples
+    chirp_bytes: int  # one chirp, all enabled RX, in the DCA1000 stream
+    frame_bytes: int  # one frame in the DCA1000 stream
 
 
 @dataclass(frozen=True)
@@ -283,7 +349,9 @@ class Processing:
     What :class:`fmcw.chain.Chain` and :mod:`fmcw.provenance` read instead of the commands: CFAR per
     direction and which direction the first cfarCfg runs along, peak grouping, multi-object beamforming,
     clutter removal, calibDcRangeSig, extendedMaxVelocity, compRangeBiasAndRxChanPhase and the fields of
-    view. ``None`` where the profile has no such command.
+    view. ``None`` where the profile has no such command. ``threshold_family`` is the chip family whose
+    SDK 1.x/2.x CFAR threshold formula applies: the device when given; else ``"xwr14xx"`` for an SDK 1.x
+    profile with 3 TX enabled (the xWR16xx has 2 TX), else ``"xwr16xx"``.
     """
 
     cfar_range: CfarSettings | None
@@ -295,96 +363,317 @@ class Processing:
     calib_dc_range_sig: CalibDcRangeSig | None
     extended_max_velocity: bool | None
     range_bias_m: float | None
-    rx_phase_comp: np.ndarray | None
+    rx_phase_comp: np.ndarray | None  # per virtual channel of this frame, complex128 (n_virtual,)
     cfar_fov_range_m: tuple | None
     cfar_fov_velocity_mps: tuple | None
     aoa_fov: AoaFov | None
+    threshold_family: str
+
+
+class Refusal:
+    """Why a valid profile has no such part (an advanced frame's frame parts, ...): decided at construction,
+    raised as a fresh :class:`~fmcw.errors.ConfigError` each time the part is read."""
+
+    __slots__ = ("message", "source", "line", "command", "field")
+
+    def __init__(self, exc: ConfigError):
+        self.message, self.source, self.line = exc.message, exc.source, exc.line
+        self.command, self.field = exc.command, exc.field
+
+    def error(self) -> ConfigError:
+        return ConfigError(self.message, source=self.source, line=self.line, command=self.command,
+                           field=self.field)
+
+    def __eq__(self, other):
+        return isinstance(other, Refusal) and self.error().args == other.error().args
+
+    def __repr__(self):
+        return f"Refusal({str(self.error())!r})"
+
+
+#: The declared parts of a :class:`~fmcw.config.RadarConfig`, each an attribute of it and a field of
+#: :class:`Resolved`: a frozen dataclass (or a :class:`Refusal`).
+PARTS = ("layout", "tdm", "profile", "sweep", "adc", "timing", "processing")
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """Everything :func:`resolve` derives from a profile, once; :class:`~fmcw.config.RadarConfig` holds it."""
+
+    is_advanced: bool
+    profiles: dict  # {profile_id: Profile}
+    chirps: dict  # {chirp_index: Chirp}
+    frame: Frame | None
+    advanced_frame: AdvancedFrame | None
+    subframes: tuple  # SubFrame by index
+    n_frames: int  # frames to send, 0 until sensorStop (the advanced frame's for one)
+    sdk_dialect: str | None  # "1.x", "2.x" or "3.x" judged from the processing commands, None if unclear
+    unknown_commands: tuple  # commands this package does not know, kept verbatim
+    layout: Layout
+    tdm: Tdm | Refusal
+    profile: Profile | Refusal  # the one profile the frame's chirps use
+    sweep: Sweep | Refusal
+    adc: Adc | Refusal
+    timing: Timing | Refusal
+    processing: Processing | Refusal
+    notes: tuple  # warnings found while resolving (repeated commands, silent chirps)
 
 
 # --------------------------------------------------------------------- resolver
-
-
-class _Refused:
-    __slots__ = ("error",)
-
-    def __init__(self, error):
-        self.error = error
-
-
-class _derived:
-    """A quantity of a :class:`Resolver`, computed once: its value, or the ConfigError refusing it, is kept."""
-
-    def __init__(self, fn):
-        self.fn = fn
-        self.__doc__ = fn.__doc__
-        self.name = fn.__name__
-
-    def __get__(self, obj, owner=None):
-        if obj is None:
-            return self
-        cache = obj.__dict__
-        found = cache.get(self.name, _MISSING)
-        if found is _MISSING:
-            try:
-                found = self.fn(obj)
-            except ConfigError as exc:
-                found = _Refused(exc)
-            cache[self.name] = found
-        if type(found) is _Refused:
-            raise found.error
-        return found
-
-    def __set__(self, obj, value):  # a data descriptor: the cache in the instance never shadows it
-        raise AttributeError(f"{self.name} is derived from the commands; it cannot be set")
-
-
-_MISSING = object()
 
 _CHIRP_FIELDS = ("profile_id", "start_frequency_var_hz", "slope_var_hz_per_s", "idle_time_var_s",
                  "adc_start_time_var_s", "tx_mask")
 
 
-class Resolver:
-    """Index, validate and derive a profile's quantities (run once by :class:`~fmcw.config.RadarConfig`).
+def resolve(commands, source, device) -> Resolved:
+    """Index and validate ``commands`` (board order, no sequencing markers) and build every part, once.
 
     Parameters
     ----------
     commands : tuple of Command
-        Configuration commands in board order (no sequencing markers).
     source : str
         Where they came from (for messages).
     device : str or None
         Chip family key whose limits are checked (``None``: the loosest).
-
-    Attributes
-    ----------
-    notes : list of str
-        Warnings found while resolving (repeated commands, silent chirps).
 
     Raises
     ------
     ConfigError
         For a profile a board refuses, naming the source, line, command and field.
     """
+    ix = _Index(commands, source, device)
+    layout = _layout(ix)
+    tdm = _part(_tdm, ix, layout)
+    profile = _part(_profile, ix)
+    sweep = _part(_sweep, ix, layout, tdm, profile)
+    adc = _part(_adc, ix, layout, tdm, profile)
+    timing = _part(_timing, ix, tdm, profile, sweep)
+    processing = _part(lambda: _processing(ix, layout, tdm))  # an advanced frame may have it: tdm may be refused
+    advanced_frame = _built(AdvancedFrame, ix._last("advFrameCfg"))
+    frame = _built(Frame, ix._last("frameCfg"))
+    return Resolved(
+        is_advanced=ix.advanced,
+        profiles={k: v[0] for k, v in sorted(ix.profiles.items())},
+        chirps={k: v[0] for k, v in sorted(ix.chirps.items())},
+        frame=frame, advanced_frame=advanced_frame,
+        subframes=tuple(v[0] for k, v in sorted(ix.subframes.items())),
+        n_frames=advanced_frame.n_frames if ix.advanced else frame.n_frames,
+        sdk_dialect=_sdk_dialect(ix),
+        unknown_commands=tuple(c for c in ix.commands if not c.known),
+        layout=layout, tdm=tdm, profile=profile, sweep=sweep, adc=adc, timing=timing, processing=processing,
+        notes=tuple(ix.notes))
+
+
+def _part(build, *needs):
+    """``build(*needs)``, or the refusal of a part it needs or of its own (an advanced frame, mixed profiles)."""
+    for need in needs:
+        if isinstance(need, Refusal):
+            return need
+    try:
+        return build(*needs)
+    except ConfigError as exc:
+        return Refusal(exc)
+
+
+def _built(view, c):
+    return None if c is None else view.from_command(c)
+
+
+def _layout(ix) -> Layout:
+    channel, adc, adcbuf = ix._last("channelCfg"), ix._last("adcCfg"), ix._last("adcbufCfg")
+    rx_mask, tx_mask = int(channel["rxChannelEn"]), int(channel["txChannelEn"])
+    rx = tuple(i for i in range(4) if rx_mask >> i & 1)
+    complex_adc = int(adcbuf["adcOutputFmt"]) == 0
+    low = ix._last("lowPower")
+    lvds = ix._last_applicable("lvdsStreamCfg")
+    return Layout(
+        tx_enabled=tuple(i for i in range(3) if tx_mask >> i & 1), rx_channels=rx, n_rx=len(rx),
+        complex_adc=complex_adc, adc_output_format=("real", "complex1x", "complex2x")[int(adc["adcOutputFmt"])],
+        adc_bits=(12, 14, 16)[int(adc["numADCBits"])], iq_swap=int(adcbuf["SampleSwap"]) == 1,
+        channel_interleave=int(adcbuf["ChanInterleave"]) == 0, bytes_per_sample=4 if complex_adc else 2,
+        low_power_adc=low is not None and int(low["adcMode"]) == 1,
+        lvds_stream=None if lvds is None else {"header": bool(lvds["enableHeader"]), "data_format": int(lvds["dataFmt"]),
+                                               "software": bool(lvds["enableSW"])})
+
+
+def _tdm(ix, layout) -> Tdm:
+    chirps = ix.frame_chirps()
+    f = ix.frame
+    n_tx, n_loops = len(chirps), f.n_loops
+    active = f.n_loops * sum(ix.chirp_time_s(k) for k in range(f.chirp_start, f.chirp_end + 1))
+    return Tdm(n_tx=n_tx, tx_masks=tuple(ch.tx_mask for ch in chirps), n_virtual=n_tx * layout.n_rx,
+               n_loops=n_loops, chirps_per_frame=n_tx * n_loops, doppler_fft_size=_pow2_at_least(n_loops),
+               frame_period_s=f.period_s, frame_rate_hz=1.0 / f.period_s, active_frame_time_s=active,
+               duty_cycle=active / f.period_s)
+
+
+def _profile(ix) -> Profile:
+    ids = sorted({ch.profile_id for ch in ix.frame_chirps()})
+    if len(ids) != 1:
+        raise ConfigError(f"the frame's chirps use profiles {ids}; derived quantities need one profile",
+                          source=ix.source, command="frameCfg")
+    return ix.profiles[ids[0]][0]
+
+
+def _sweep(ix, layout, tdm, p) -> Sweep:
+    wavelength = SPEED_OF_LIGHT_MPS / p.center_frequency_hz
+    full_range = p.sample_rate_hz * SPEED_OF_LIGHT_MPS / (2.0 * abs(p.slope_hz_per_s))
+    return Sweep(
+        start_frequency_hz=p.start_frequency_hz, slope_hz_per_s=p.slope_hz_per_s, sampling_time_s=p.sampling_time_s,
+        bandwidth_hz=p.bandwidth_hz, ramp_bandwidth_hz=p.slope_hz_per_s * p.ramp_end_time_s,
+        center_frequency_hz=p.center_frequency_hz, wavelength_m=wavelength, rx_gain_db=p.rx_gain_db,
+        tx_out_power_backoff=p.tx_out_power_backoff, chirp_period_s=p.chirp_period_s,
+        range_resolution_m=SPEED_OF_LIGHT_MPS / (2.0 * abs(p.bandwidth_hz)),
+        max_range_m=full_range if layout.complex_adc else 0.5 * full_range,
+        max_velocity_mps=wavelength / (4.0 * tdm.n_tx * p.chirp_period_s),
+        velocity_resolution_mps=wavelength / (2.0 * tdm.n_loops * tdm.n_tx * p.chirp_period_s),
+        ramp_frame_time_s=tdm.chirps_per_frame * p.ramp_end_time_s)
+
+
+def _adc(ix, layout, tdm, p) -> Adc:
+    chirp_bytes = layout.n_rx * p.n_samples * layout.bytes_per_sample
+    return Adc(n_samples=p.n_samples, sample_rate_hz=p.sample_rate_hz, n_rx=layout.n_rx,
+               rx_channels=layout.rx_channels, complex_adc=layout.complex_adc, adc_bits=layout.adc_bits,
+               iq_swap=layout.iq_swap, bytes_per_sample=layout.bytes_per_sample,
+               range_fft_size=_pow2_at_least(p.n_samples), chirp_bytes=chirp_bytes,
+               frame_bytes=tdm.chirps_per_frame * chirp_bytes)
+
+
+def _timing(ix, tdm, p, sweep) -> Timing:
+    order = []
+    for ch in ix.frame_chirps():
+        if len(ch.tx) != 1:
+            raise ConfigError(
+                f"chirp {ch.index} transmits on TX mask {ch.tx_mask}; a TDM order needs exactly one TX "
+                "per chirp", source=ix.source, command="chirpCfg", field="txEnable")
+        order.append(ch.tx[0])
+    return Timing(n_loops=tdm.n_loops, n_tx=tdm.n_tx, tx_order=tuple(order), chirps_per_frame=tdm.chirps_per_frame,
+                  n_frames=ix.frame.n_frames, chirp_period_s=sweep.chirp_period_s,
+                  frame_period_s=tdm.frame_period_s, idle_time_s=p.idle_time_s,
+                  adc_start_time_s=p.adc_start_time_s, ramp_end_time_s=p.ramp_end_time_s,
+                  tx_start_time_s=p.tx_start_time_s)
+
+
+def _pow2_at_least(n) -> int:
+    return 1 << max(0, int(n - 1).bit_length())
+
+
+def _sdk_dialect(ix):
+    cfar = ix._all("cfarCfg")
+    if cfar:
+        return cfar[-1].dialect
+    if any(c.name in ("aoaFovCfg", "cfarFovCfg", "advFrameCfg") for c in ix.commands):
+        return "3.x"
+    if any(c.dialect == "2.x" for c in ix.commands):
+        return "2.x"
+    if any(c.dialect == "1.x" for c in ix.commands):
+        return "1.x"
+    return None
+
+
+def _threshold_family(ix, layout):
+    if ix.device is not None:
+        return ix.device
+    if _sdk_dialect(ix) == "1.x" and len(layout.tx_enabled) == 3:
+        return "xwr14xx"
+    return "xwr16xx"
+
+
+def _processing(ix, layout, tdm) -> Processing:
+    """The processing commands that apply to the plain frame; ``tdm`` may be a refusal (an advanced frame):
+    then an SDK 1.x/2.x CFAR threshold (per virtual channel) refuses the part, and there is no per-channel
+    compensation."""
+    family = _threshold_family(ix, layout)
+
+    def threshold_db(c):
+        raw = float(c["thresholdScale"])
+        if c.dialect == "3.x":
+            return raw
+        # TI mmWave SDK user guide, cfarCfg thresholdScale: the detection matrix is
+        # log2 magnitude; xWR14xx: Tcli = 512 x TdB / 6 (Q9); xWR16xx and later:
+        # Tcli = 256 x numVirtualAntennas x TdB / 6 (Q8, summed over virtual antennas).
+        if family == "xwr14xx":
+            return raw * 6.0 / 512.0
+        if isinstance(tdm, Refusal):
+            raise tdm.error()
+        return raw * 6.0 / (256.0 * tdm.n_virtual)
+
+    pg_c = ix._last_applicable("peakGrouping")
+
+    def cfar(direction):
+        found = [c for c in ix._applicable("cfarCfg") if int(c["procDirection"]) == direction]
+        if not found:
+            return None
+        c = found[-1]
+        if c.dialect == "3.x":
+            grouping = bool(c["peakGroupingEn"])
+        else:
+            key = "rangeDimEn" if direction == 0 else "dopplerDimEn"
+            grouping = bool(pg_c[key]) if pg_c is not None else False
+        return CfarSettings(direction=("range", "doppler")[direction], average_mode=_AVERAGE_MODES[int(c["averageMode"])],
+                            window_cells=int(c["winLen"]), guard_cells=int(c["guardLen"]),
+                            divide_shift=int(c["noiseDiv"]), cyclic=bool(c["cyclicMode"]),
+                            threshold_db=threshold_db(c), threshold_raw=float(c["thresholdScale"]),
+                            peak_grouping=grouping, dialect=c.dialect, subframe=c.subframe)
+
+    cfar_range, cfar_doppler = cfar(0), cfar(1)
+    if pg_c is not None:
+        grouping = PeakGrouping(bool(pg_c["rangeDimEn"]), bool(pg_c["dopplerDimEn"]), int(pg_c["groupingMode"]),
+                                int(pg_c["startRangeIdx"]), int(pg_c["endRangeIdx"]))
+    elif cfar_range is None and cfar_doppler is None:
+        grouping = None
+    else:
+        grouping = PeakGrouping(bool(cfar_range and cfar_range.peak_grouping),
+                                bool(cfar_doppler and cfar_doppler.peak_grouping))
+
+    def enabled(name):
+        c = ix._last_applicable(name)
+        return None if c is None else bool(c["enabled"])
+
+    def fov(direction):
+        found = [c for c in ix._applicable("cfarFovCfg") if int(c["procDirection"]) == direction]
+        return None if not found else (float(found[-1]["min"]), float(found[-1]["max"]))
+
+    mob = ix._last_applicable("multiObjBeamForming")
+    dc = ix._last_applicable("calibDcRangeSig")
+    aoa = ix._last_applicable("aoaFovCfg")
+    comp_c = ix._last("compRangeBiasAndRxChanPhase")
+    comp = None
+    if comp_c is not None and not isinstance(tdm, Refusal):
+        values = np.asarray(comp_c.args[comp_c.syntax.repeat_from:], dtype=np.float64)
+        values = values[0::2] + 1j * values[1::2]
+        # the SDK applies coefficient slot * n_rx + rx to TDM slot `slot` and RX `rx`: the first n_virtual
+        if values.size >= tdm.n_virtual:
+            comp = _frozen(values[: tdm.n_virtual].copy())
+    first = ix._applicable("cfarCfg")
+    return Processing(
+        cfar_range=cfar_range, cfar_doppler=cfar_doppler,
+        cfar_first="doppler" if first and int(first[0]["procDirection"]) == 1 else "range",
+        peak_grouping=grouping,
+        multi_obj_beamforming=None if mob is None else MultiObjBeamForming(bool(mob["enabled"]),
+                                                                           float(mob["threshold"])),
+        clutter_removal=enabled("clutterRemoval"),
+        calib_dc_range_sig=None if dc is None else CalibDcRangeSig(bool(dc["enabled"]), int(dc["negativeBinIdx"]),
+                                                                   int(dc["positiveBinIdx"]), int(dc["numAvg"])),
+        extended_max_velocity=enabled("extendedMaxVelocity"),
+        range_bias_m=None if comp_c is None else comp_c.si("rangeBias"),
+        rx_phase_comp=comp, cfar_fov_range_m=fov(0), cfar_fov_velocity_mps=fov(1),
+        aoa_fov=None if aoa is None else AoaFov(float(aoa["minAzimuthDeg"]), float(aoa["maxAzimuthDeg"]),
+                                                float(aoa["minElevationDeg"]), float(aoa["maxElevationDeg"])),
+        threshold_family=family)
+
+
+class _Index:
+    """A profile's commands indexed (by name, profiles by id, chirps by index) and validated, for :func:`resolve`.
+    ``notes`` collects warnings (repeated commands, silent chirps)."""
 
     def __init__(self, commands, source, device):
-        self._commands = tuple(commands)
+        self.commands = tuple(commands)
         self.source = source
         self.device = device
         self.notes = []
         self._index()
         self._validate()
-
-    def resolve(self):
-        """``(values, errors)``: every :data:`DERIVED` quantity, or the ConfigError that refuses it."""
-        values, errors = {}, {}
-        for name in DERIVED:
-            try:
-                values[name] = getattr(self, name)
-            except ConfigError as exc:  # kept without its traceback: the resolver is dropped
-                errors[name] = ConfigError(exc.message, source=exc.source, line=exc.line, command=exc.command,
-                                           field=exc.field)
-        return values, errors
 
     # --------------------------------------------------------------- indexing
 
@@ -405,19 +694,19 @@ class Resolver:
     def _index(self):
         """Index the commands by name, the profiles by id and the chirps by index (linear in the commands)."""
         self._by_name = {}
-        for c in self._commands:
+        for c in self.commands:
             self._by_name.setdefault(c.name, []).append(c)
         for name in ("dfeDataOutputMode", "channelCfg", "adcCfg", "adcbufCfg", "frameCfg", "advFrameCfg", "lowPower"):
             found = self._all(name)
             if len(found) > 1:
                 self._note(f"{name} is given {len(found)} times; the last one (line {found[-1].line}) counts")
-        self._profiles = {}
+        self.profiles = {}
         again = []
         for c in self._all("profileCfg"):
             p = Profile.from_command(c)
-            if p.profile_id in self._profiles:
+            if p.profile_id in self.profiles:
                 again.append(c)
-            self._profiles[p.profile_id] = (p, c)
+            self.profiles[p.profile_id] = (p, c)
         if again:
             self._note(f"profileCfg redefined {len(again)} times, {_lines(again)}; the last definition of each "
                        "profile counts")
@@ -449,7 +738,7 @@ class Resolver:
                     redefined.append(k)
             self._note(f"chirpCfg redefined {len(again)} times, {_lines(again)} (chirps {_ranges(redefined)}); "
                        "the last definition of each chirp counts")
-        self._chirps = {}
+        self.chirps = {}
         made = {}  # one Chirp per line and index, converted once per line
         for k, i in enumerate(owner):
             if i < 0:
@@ -459,11 +748,11 @@ class Resolver:
                 made[i] = Chirp.from_command(c, k)
             first = made[i]
             chirp = first if first.index == k else Chirp(k, *(getattr(first, f) for f in _CHIRP_FIELDS))
-            self._chirps[k] = (chirp, c)
-        self._subframes = {}
+            self.chirps[k] = (chirp, c)
+        self.subframes = {}
         for c in self._all("subFrameCfg"):
             s = SubFrame.from_command(c)
-            self._subframes[s.index] = (s, c)
+            self.subframes[s.index] = (s, c)
 
     # ------------------------------------------------------------- validation
 
@@ -478,9 +767,9 @@ class Resolver:
         channel = self._require("channelCfg")
         adc = self._require("adcCfg")
         adcbuf = self._require("adcbufCfg")
-        if not self._profiles:
+        if not self.profiles:
             self._require("profileCfg")
-        if not self._chirps:
+        if not self.chirps:
             self._require("chirpCfg")
         frame_c, adv_c = self._last("frameCfg"), self._last("advFrameCfg")
         if frame_c is None and adv_c is None:
@@ -498,7 +787,7 @@ class Resolver:
             if mode == 2:
                 raise self._error("modeType = 2 (continuous mode) is not supported; allowed: 1 or 3", dfe, "modeType")
         advanced = adv_c is not None and (dfe is None or int(dfe["modeType"]) == 3)
-        self._advanced = advanced
+        self.advanced = advanced
 
         # ADC format: adcCfg and adcbufCfg must agree
         adc_fmt = int(adc["adcOutputFmt"])
@@ -511,7 +800,7 @@ class Resolver:
 
         tx_enabled = int(channel["txChannelEn"])
         rx_enabled = int(channel["rxChannelEn"])
-        for k, (chirp, c) in self._chirps.items():
+        for k, (chirp, c) in self.chirps.items():
             if chirp.tx_mask & ~tx_enabled:
                 raise self._error(
                     f"txEnable = {chirp.tx_mask} (chirp {k}) uses TX not enabled by channelCfg txChannelEn = "
@@ -520,7 +809,7 @@ class Resolver:
         limits = get_device(self.device)
         low_power = self._last("lowPower") is not None and int(self._last("lowPower")["adcMode"]) == 1
         n_rx = bin(rx_enabled).count("1")
-        for pid, (p, c) in self._profiles.items():
+        for pid, (p, c) in self.profiles.items():
             self._validate_profile(p, c, limits, low_power, adc_fmt, n_rx)
 
         if advanced:
@@ -531,9 +820,9 @@ class Resolver:
         bpm = [c for c in self._all("bpmCfg") if int(c["enabled"]) == 1]
         for c in bpm:
             for key in ("chirp0Idx", "chirp1Idx"):
-                if int(c[key]) not in self._chirps:
+                if int(c[key]) not in self.chirps:
                     raise self._error(f"{key} = {int(c[key])} is not a defined chirp; defined: "
-                                      f"{_ranges(self._chirps)}", c, key)
+                                      f"{_ranges(self.chirps)}", c, key)
 
     def _validate_profile(self, p, c, limits, low_power, adc_fmt, n_rx):
         complex_1x = adc_fmt == 1
@@ -576,17 +865,17 @@ class Resolver:
 
     def _check_chirp_range(self, c, start, count, start_field, end_field=None):
         for k in range(start, start + count):
-            if k not in self._chirps:
+            if k not in self.chirps:
                 fld = end_field if (end_field and k > start) else start_field
                 raise self._error(
                     f"chirp {k} (of chirps {start}..{start + count - 1}) is not defined by any chirpCfg; "
-                    f"defined chirps: {_ranges(self._chirps)}", c, fld)
-            pid = self._chirps[k][0].profile_id
-            if pid not in self._profiles:
-                chirp_c = self._chirps[k][1]
+                    f"defined chirps: {_ranges(self.chirps)}", c, fld)
+            pid = self.chirps[k][0].profile_id
+            if pid not in self.profiles:
+                chirp_c = self.chirps[k][1]
                 raise self._error(
                     f"profileId = {pid} (chirp {k}) is not a defined profile; defined profiles: "
-                    f"{sorted(self._profiles) or 'none'}", chirp_c, "profileId")
+                    f"{sorted(self.profiles) or 'none'}", chirp_c, "profileId")
 
     def _validate_frame(self, c):
         start, end, loops = int(c["chirpStartIdx"]), int(c["chirpEndIdx"]), int(c["numLoops"])
@@ -594,34 +883,34 @@ class Resolver:
             raise self._error(f"chirpEndIdx = {end} is before chirpStartIdx = {start}; allowed: "
                               f"[{start}, 511]", c, "chirpEndIdx")
         self._check_chirp_range(c, start, end - start + 1, "chirpStartIdx", "chirpEndIdx")
-        active = loops * sum(self._chirp_time_s(k) for k in range(start, end + 1))
+        active = loops * sum(self.chirp_time_s(k) for k in range(start, end + 1))
         period = c["framePeriodicity"] / 1e3
         if period + _TIME_TOL_S < active:
             raise self._error(
                 f"framePeriodicity = {c['framePeriodicity']:g} ms is shorter than the active chirping time "
                 f"{active * 1e3:.6g} ms ({loops} loops x chirps {start}..{end}); allowed: >= {active * 1e3:.6g} ms",
                 c, "framePeriodicity")
-        masks = [self._chirps[k][0].tx_mask for k in range(start, end + 1)]
+        masks = [self.chirps[k][0].tx_mask for k in range(start, end + 1)]
         if any(m == 0 for m in masks):
             self._note("a chirp of the frame transmits on no TX (txEnable = 0)")
 
-    def _chirp_time_s(self, k):
-        chirp = self._chirps[k][0]
-        p = self._profiles[chirp.profile_id][0]
+    def chirp_time_s(self, k):
+        chirp = self.chirps[k][0]
+        p = self.profiles[chirp.profile_id][0]
         return p.idle_time_s + chirp.idle_time_var_s + p.ramp_end_time_s
 
     def _validate_advanced(self, adv_c):
         n_sub = int(adv_c["numOfSubFrames"])
         for k in range(n_sub):
-            if k not in self._subframes:
+            if k not in self.subframes:
                 raise self._error(f"numOfSubFrames = {n_sub} but subFrameCfg {k} is missing; "
-                                  f"given: {sorted(self._subframes) or 'none'}", adv_c, "numOfSubFrames")
-        for k, (s, c) in self._subframes.items():
+                                  f"given: {sorted(self.subframes) or 'none'}", adv_c, "numOfSubFrames")
+        for k, (s, c) in self.subframes.items():
             if k >= n_sub:
                 raise self._error(f"subFrameNum = {k} is beyond numOfSubFrames = {n_sub}; allowed: "
                                   f"[0, {n_sub - 1}]", c, "subFrameNum")
             self._check_chirp_range(c, s.chirp_start, s.n_chirps, "chirpStartIdx", "numOfChirps")
-            burst = s.n_loops * sum(self._chirp_time_s(i) for i in range(s.chirp_start, s.chirp_start + s.n_chirps))
+            burst = s.n_loops * sum(self.chirp_time_s(i) for i in range(s.chirp_start, s.chirp_start + s.n_chirps))
             if s.burst_period_s + _TIME_TOL_S < burst:
                 raise self._error(
                     f"burstPeriodicity = {s.burst_period_s * 1e3:g} ms is shorter than the active chirping time "
@@ -634,523 +923,27 @@ class Resolver:
 
     # ----------------------------------------------------------- frame access
 
-    @_derived
-    def is_advanced(self) -> bool:
-        """True for an ``advFrameCfg``/``subFrameCfg`` profile."""
-        return self._advanced
-
-    @_derived
-    def profiles(self) -> dict:
-        """``{profile_id: Profile}`` of every ``profileCfg``."""
-        return {k: v[0] for k, v in sorted(self._profiles.items())}
-
-    @_derived
-    def chirps(self) -> dict:
-        """``{chirp_index: Chirp}`` of every defined chirp."""
-        return {k: v[0] for k, v in sorted(self._chirps.items())}
-
-    @_derived
-    def frame(self) -> Frame | None:
-        c = self._last("frameCfg")
-        if c is None:
-            return None
-        return Frame.from_command(c)
-
-    @_derived
-    def advanced_frame(self) -> AdvancedFrame | None:
-        c = self._last("advFrameCfg")
-        if c is None:
-            return None
-        return AdvancedFrame.from_command(c)
-
-    @_derived
-    def subframes(self) -> tuple:
-        """The :class:`SubFrame` objects, by index."""
-        return tuple(v[0] for k, v in sorted(self._subframes.items()))
-
-    def _plain(self):
-        if self._advanced:
-            raise ConfigError(
-                "advanced frame config not supported for processing (advFrameCfg with "
-                f"{len(self._subframes)} subframes); use cfg.subframe(k) for one subframe",
-                source=self.source, command="advFrameCfg")
-
-    @_derived
-    def _frame_chirps(self):
-        self._plain()
-        f = self.frame
-        return [self._chirps[k][0] for k in range(f.chirp_start, f.chirp_end + 1)]
-
-    @_derived
-    def profile(self) -> Profile:
-        """The one profile the frame's chirps use.
-
-        Raises
-        ------
-        ConfigError
-            For an advanced frame, or when the frame mixes profiles.
-        """
-        ids = sorted({ch.profile_id for ch in self._frame_chirps})
-        if len(ids) != 1:
-            raise ConfigError(f"the frame's chirps use profiles {ids}; derived quantities need one profile",
-                              source=self.source, command="frameCfg")
-        return self._profiles[ids[0]][0]
-
-    # ------------------------------------------------------- derived: counts
-
-    @_derived
-    def tx_masks(self) -> tuple:
-        """TX bit mask (bit 0 = TX1) of each TDM slot (chirp of one loop)."""
-        return tuple(ch.tx_mask for ch in self._frame_chirps)
-
-    @_derived
-    def tx_order(self) -> tuple:
-        """0-based TX antenna of each TDM slot, e.g. ``(0, 1)`` for TX1 then TX2.
-
-        Raises
-        ------
-        ConfigError
-            When a chirp of the frame transmits on no TX or on several.
-        """
-        order = []
-        for ch in self._frame_chirps:
-            if len(ch.tx) != 1:
-                raise ConfigError(
-                    f"chirp {ch.index} transmits on TX mask {ch.tx_mask}; a TDM order needs exactly one TX "
-                    "per chirp", source=self.source, command="chirpCfg", field="txEnable")
-            order.append(ch.tx[0])
-        return tuple(order)
-
-    @_derived
-    def n_tx(self) -> int:
-        """TDM slots: chirps per loop (chirpEndIdx - chirpStartIdx + 1)."""
-        return len(self._frame_chirps)
-
-    @_derived
-    def rx_channels(self) -> tuple:
-        """0-based enabled RX channels."""
-        mask = int(self._last("channelCfg")["rxChannelEn"])
-        return tuple(i for i in range(4) if mask >> i & 1)
-
-    @_derived
-    def n_rx(self) -> int:
-        return len(self.rx_channels)
-
-    @_derived
-    def tx_enabled(self) -> tuple:
-        """0-based TX antennas enabled by channelCfg."""
-        mask = int(self._last("channelCfg")["txChannelEn"])
-        return tuple(i for i in range(3) if mask >> i & 1)
-
-    @_derived
-    def n_virtual(self) -> int:
-        return self.n_tx * self.n_rx
-
-    @_derived
-    def n_loops(self) -> int:
-        self._plain()
-        return self.frame.n_loops
-
-    @_derived
-    def n_samples(self) -> int:
-        return self.profile.n_samples
-
-    @_derived
-    def chirps_per_frame(self) -> int:
-        return self.n_tx * self.n_loops
-
-    @_derived
-    def n_frames(self) -> int:
-        """Frames to send; 0 means until ``sensorStop``."""
-        if self._advanced:
-            return self.advanced_frame.n_frames
-        return self.frame.n_frames
-
-    # -------------------------------------------------- derived: chirp timing
-
-    @_derived
-    def start_frequency_hz(self) -> float:
-        return self.profile.start_frequency_hz
-
-    @_derived
-    def slope_hz_per_s(self) -> float:
-        return self.profile.slope_hz_per_s
-
-    @_derived
-    def sample_rate_hz(self) -> float:
-        return self.profile.sample_rate_hz
-
-    @_derived
-    def idle_time_s(self) -> float:
-        return self.profile.idle_time_s
-
-    @_derived
-    def adc_start_time_s(self) -> float:
-        return self.profile.adc_start_time_s
-
-    @_derived
-    def ramp_end_time_s(self) -> float:
-        return self.profile.ramp_end_time_s
-
-    @_derived
-    def tx_start_time_s(self) -> float:
-        return self.profile.tx_start_time_s
-
-    @_derived
-    def sampling_time_s(self) -> float:
-        """ADC sampling time of one chirp, N / Fs."""
-        return self.profile.sampling_time_s
-
-    @_derived
-    def rx_gain_db(self) -> int:
-        return self.profile.rx_gain_db
-
-    @_derived
-    def bandwidth_hz(self) -> float:
-        """Sampled bandwidth: slope x N / Fs."""
-        return self.profile.bandwidth_hz
-
-    @_derived
-    def ramp_bandwidth_hz(self) -> float:
-        """Whole swept bandwidth: slope x rampEndTime (TI's "Total BW")."""
-        return self.slope_hz_per_s * self.ramp_end_time_s
-
-    @_derived
-    def center_frequency_hz(self) -> float:
-        """Centre of the sampled band: start + slope x (adcStartTime + N / (2 Fs))."""
-        return self.profile.center_frequency_hz
-
-    @_derived
-    def wavelength_m(self) -> float:
-        """Wavelength at :attr:`center_frequency_hz`."""
-        return SPEED_OF_LIGHT_MPS / self.center_frequency_hz
-
-    @_derived
-    def range_resolution_m(self) -> float:
-        """c / (2 B) with B the sampled bandwidth."""
-        return SPEED_OF_LIGHT_MPS / (2.0 * abs(self.bandwidth_hz))
-
-    @_derived
-    def max_range_m(self) -> float:
-        """Fs c / (2 S) for complex sampling, half of that for real sampling."""
-        full = self.sample_rate_hz * SPEED_OF_LIGHT_MPS / (2.0 * abs(self.slope_hz_per_s))
-        return full if self.complex_adc else 0.5 * full
-
-    @_derived
-    def range_fft_size(self) -> int:
-        """Range-FFT length of the TI demos: the next power of two >= ``n_samples``."""
-        return 1 << max(0, int(self.n_samples - 1).bit_length())
-
-    @_derived
-    def doppler_fft_size(self) -> int:
-        """Doppler-FFT length of the TI demos: the next power of two >= ``n_loops``."""
-        return 1 << max(0, int(self.n_loops - 1).bit_length())
-
-    @_derived
-    def chirp_period_s(self) -> float:
-        """Idle time + ramp end time of the frame's profile."""
-        return self.profile.chirp_period_s
-
-    @_derived
-    def max_velocity_mps(self) -> float:
-        """lambda / (4 n_tx Tc): the largest unambiguous radial speed."""
-        return self.wavelength_m / (4.0 * self.n_tx * self.chirp_period_s)
-
-    @_derived
-    def velocity_resolution_mps(self) -> float:
-        """lambda / (2 n_loops n_tx Tc)."""
-        return self.wavelength_m / (2.0 * self.n_loops * self.n_tx * self.chirp_period_s)
-
-    @_derived
-    def frame_period_s(self) -> float:
-        self._plain()
-        return self.frame.period_s
-
-    @_derived
-    def frame_rate_hz(self) -> float:
-        return 1.0 / self.frame_period_s
-
-    @_derived
-    def active_frame_time_s(self) -> float:
-        """Time the frame spends chirping: sum over its chirps of idle + ramp end (TI's "Frame time (total)")."""
-        self._plain()
-        f = self.frame
-        return f.n_loops * sum(self._chirp_time_s(k) for k in range(f.chirp_start, f.chirp_end + 1))
-
-    @_derived
-    def ramp_frame_time_s(self) -> float:
-        """Chirps per frame x ramp end time, without idle times (TI's "Frame time (active)")."""
-        return self.chirps_per_frame * self.ramp_end_time_s
-
-    @_derived
-    def duty_cycle(self) -> float:
-        """Active frame time / frame period."""
-        return self.active_frame_time_s / self.frame_period_s
-
-    # ------------------------------------------------------------ ADC format
-
-    @_derived
-    def complex_adc(self) -> bool:
-        """True for complex (I and Q) ADC data (adcbufCfg adcOutputFmt 0)."""
-        return int(self._last("adcbufCfg")["adcOutputFmt"]) == 0
-
-    @_derived
-    def adc_output_format(self) -> str:
-        """adcCfg output format: ``"real"``, ``"complex1x"`` or ``"complex2x"``."""
-        return ("real", "complex1x", "complex2x")[int(self._last("adcCfg")["adcOutputFmt"])]
-
-    @_derived
-    def adc_bits(self) -> int:
-        return (12, 14, 16)[int(self._last("adcCfg")["numADCBits"])]
-
-    @_derived
-    def iq_swap(self) -> bool:
-        """True when Q comes before I in the data (adcbufCfg SampleSwap = 1)."""
-        return int(self._last("adcbufCfg")["SampleSwap"]) == 1
-
-    @_derived
-    def channel_interleave(self) -> bool:
-        """True for interleaved RX channels (adcbufCfg ChanInterleave = 0)."""
-        return int(self._last("adcbufCfg")["ChanInterleave"]) == 0
-
-    @_derived
-    def bytes_per_sample(self) -> int:
-        """Bytes of one sample of one RX in the DCA1000 stream: 4 complex, 2 real."""
-        return 4 if self.complex_adc else 2
-
-    @_derived
-    def chirp_bytes(self) -> int:
-        """Bytes of one chirp (all enabled RX) in the DCA1000 stream."""
-        return self.n_rx * self.n_samples * self.bytes_per_sample
-
-    @_derived
-    def frame_bytes(self) -> int:
-        """Bytes of one frame in the DCA1000 stream (int16 I and Q per complex sample)."""
-        return self.chirps_per_frame * self.chirp_bytes
-
-    @_derived
-    def low_power_adc(self) -> bool:
-        c = self._last("lowPower")
-        return c is not None and int(c["adcMode"]) == 1
-
-    # ---------------------------------------------------------- processing
-
-    def _applicable(self, name, subframe=None):
+    def _applicable(self, name):
         """Commands ``name`` that apply to the plain frame (subFrameIdx -1, 0 or none)."""
-        out = []
-        for c in self._all(name):
-            idx = c.subframe
-            if idx is None or idx == -1 or idx == (0 if subframe is None else subframe):
-                out.append(c)
-        return out
+        return [c for c in self._all(name) if c.subframe is None or c.subframe in (-1, 0)]
 
     def _last_applicable(self, name):
         found = self._applicable(name)
         return found[-1] if found else None
 
-    @_derived
-    def sdk_dialect(self) -> str | None:
-        """``"1.x"``, ``"2.x"`` or ``"3.x"`` judged from the processing commands, ``None`` if unclear."""
-        cfar = self._all("cfarCfg")
-        if cfar:
-            return cfar[-1].dialect
-        if any(c.name in ("aoaFovCfg", "cfarFovCfg", "advFrameCfg") for c in self._commands):
-            return "3.x"
-        if any(c.dialect == "2.x" for c in self._commands):
-            return "2.x"
-        if any(c.dialect == "1.x" for c in self._commands):
-            return "1.x"
-        return None
+    @property
+    def frame(self) -> Frame:
+        return Frame.from_command(self._last("frameCfg"))
 
-    @_derived
-    def threshold_family(self) -> str:
-        """Chip family whose SDK 1.x/2.x CFAR threshold formula applies.
-
-        The device when given; else ``"xwr14xx"`` for an SDK 1.x profile with
-        3 TX enabled (the xWR16xx has 2 TX), else ``"xwr16xx"``.
-        """
-        if self.device is not None:
-            return self.device
-        if self.sdk_dialect == "1.x" and len(self.tx_enabled) == 3:
-            return "xwr14xx"
-        return "xwr16xx"
-
-    def _threshold_db(self, c):
-        raw = float(c["thresholdScale"])
-        if c.dialect == "3.x":
-            return raw
-        # TI mmWave SDK user guide, cfarCfg thresholdScale: the detection matrix is
-        # log2 magnitude; xWR14xx: Tcli = 512 x TdB / 6 (Q9); xWR16xx and later:
-        # Tcli = 256 x numVirtualAntennas x TdB / 6 (Q8, summed over virtual antennas).
-        if self.threshold_family == "xwr14xx":
-            return raw * 6.0 / 512.0
-        return raw * 6.0 / (256.0 * self.n_virtual)
-
-    def _cfar(self, direction):
-        found = [c for c in self._applicable("cfarCfg") if int(c["procDirection"]) == direction]
-        if not found:
-            return None
-        c = found[-1]
-        if c.dialect == "3.x":
-            grouping = bool(c["peakGroupingEn"])
-        else:
-            pg = self._last_applicable("peakGrouping")
-            key = "rangeDimEn" if direction == 0 else "dopplerDimEn"
-            grouping = bool(pg[key]) if pg is not None else False
-        return CfarSettings(
-            direction=("range", "doppler")[direction],
-            average_mode=_AVERAGE_MODES[int(c["averageMode"])],
-            window_cells=int(c["winLen"]),
-            guard_cells=int(c["guardLen"]),
-            divide_shift=int(c["noiseDiv"]),
-            cyclic=bool(c["cyclicMode"]),
-            threshold_db=self._threshold_db(c),
-            threshold_raw=float(c["thresholdScale"]),
-            peak_grouping=grouping,
-            dialect=c.dialect,
-            subframe=c.subframe,
-        )
-
-    @_derived
-    def cfar_range(self) -> CfarSettings | None:
-        """CFAR along range (cfarCfg procDirection 0), or ``None``."""
-        return self._cfar(0)
-
-    @_derived
-    def cfar_doppler(self) -> CfarSettings | None:
-        """CFAR along Doppler (cfarCfg procDirection 1), or ``None``."""
-        return self._cfar(1)
-
-    @_derived
-    def peak_grouping(self) -> PeakGrouping | None:
-        """Peak grouping from ``peakGrouping`` (SDK 1.x/2.x) or the SDK 3.x cfarCfg fields."""
-        c = self._last_applicable("peakGrouping")
-        if c is not None:
-            return PeakGrouping(bool(c["rangeDimEn"]), bool(c["dopplerDimEn"]), int(c["groupingMode"]),
-                                int(c["startRangeIdx"]), int(c["endRangeIdx"]))
-        r, d = self.cfar_range, self.cfar_doppler
-        if r is None and d is None:
-            return None
-        return PeakGrouping(bool(r and r.peak_grouping), bool(d and d.peak_grouping))
-
-    @_derived
-    def multi_obj_beamforming(self) -> MultiObjBeamForming | None:
-        c = self._last_applicable("multiObjBeamForming")
-        return None if c is None else MultiObjBeamForming(bool(c["enabled"]), float(c["threshold"]))
-
-    @_derived
-    def clutter_removal(self) -> bool | None:
-        """Static clutter removal on/off, ``None`` when the command is absent."""
-        c = self._last_applicable("clutterRemoval")
-        return None if c is None else bool(c["enabled"])
-
-    @_derived
-    def calib_dc_range_sig(self) -> CalibDcRangeSig | None:
-        c = self._last_applicable("calibDcRangeSig")
-        if c is None:
-            return None
-        return CalibDcRangeSig(bool(c["enabled"]), int(c["negativeBinIdx"]), int(c["positiveBinIdx"]),
-                               int(c["numAvg"]))
-
-    @_derived
-    def extended_max_velocity(self) -> bool | None:
-        c = self._last_applicable("extendedMaxVelocity")
-        return None if c is None else bool(c["enabled"])
-
-    @_derived
-    def aoa_fov(self) -> AoaFov | None:
-        c = self._last_applicable("aoaFovCfg")
-        if c is None:
-            return None
-        return AoaFov(float(c["minAzimuthDeg"]), float(c["maxAzimuthDeg"]), float(c["minElevationDeg"]),
-                      float(c["maxElevationDeg"]))
-
-    def _fov(self, direction):
-        found = [c for c in self._applicable("cfarFovCfg") if int(c["procDirection"]) == direction]
-        return None if not found else (float(found[-1]["min"]), float(found[-1]["max"]))
-
-    @_derived
-    def cfar_fov_range_m(self) -> tuple | None:
-        """(min, max) range of detections kept, metres (cfarFovCfg procDirection 0)."""
-        return self._fov(0)
-
-    @_derived
-    def cfar_fov_velocity_mps(self) -> tuple | None:
-        """(min, max) radial velocity of detections kept, m/s (cfarFovCfg procDirection 1)."""
-        return self._fov(1)
-
-    @_derived
-    def timing(self) -> Timing:
-        """The frame's timing as one frozen part (:class:`Timing`)."""
-        return Timing(n_loops=self.n_loops, n_tx=self.n_tx, tx_order=tuple(self.tx_order),
-                      chirps_per_frame=self.chirps_per_frame, n_frames=self.n_frames,
-                      chirp_period_s=self.chirp_period_s, frame_period_s=self.frame_period_s,
-                      idle_time_s=self.idle_time_s, adc_start_time_s=self.adc_start_time_s,
-                      ramp_end_time_s=self.ramp_end_time_s, tx_start_time_s=self.tx_start_time_s)
-
-    @_derived
-    def adc(self) -> Adc:
-        """The ADC data as one frozen part (:class:`Adc`)."""
-        return Adc(n_samples=self.n_samples, sample_rate_hz=self.sample_rate_hz, n_rx=self.n_rx,
-                   rx_channels=tuple(self.rx_channels), complex_adc=bool(self.complex_adc), adc_bits=self.adc_bits,
-                   iq_swap=bool(self.iq_swap), bytes_per_sample=self.bytes_per_sample)
-
-    @_derived
-    def processing(self) -> Processing:
-        """The processing commands as one frozen part (:class:`Processing`)."""
-        first = self._applicable("cfarCfg")
-        try:
-            comp = self.rx_phase_comp
-        except ConfigError:  # no virtual-channel count (an advanced frame): no per-channel compensation
-            comp = None
-        return Processing(
-            cfar_range=self.cfar_range, cfar_doppler=self.cfar_doppler,
-            cfar_first="doppler" if first and int(first[0]["procDirection"]) == 1 else "range",
-            peak_grouping=self.peak_grouping, multi_obj_beamforming=self.multi_obj_beamforming,
-            clutter_removal=self.clutter_removal, calib_dc_range_sig=self.calib_dc_range_sig,
-            extended_max_velocity=self.extended_max_velocity, range_bias_m=self.range_bias_m,
-            rx_phase_comp=comp, cfar_fov_range_m=self.cfar_fov_range_m,
-            cfar_fov_velocity_mps=self.cfar_fov_velocity_mps, aoa_fov=self.aoa_fov)
-
-    @_derived
-    def range_bias_m(self) -> float | None:
-        c = self._last("compRangeBiasAndRxChanPhase")
-        return None if c is None else c.si("rangeBias")
-
-    @_derived
-    def rx_phase_comp_all(self) -> np.ndarray | None:
-        """Every coefficient of compRangeBiasAndRxChanPhase, complex128 (TX-major, RX-minor)."""
-        c = self._last("compRangeBiasAndRxChanPhase")
-        if c is None:
-            return None
-        values = np.asarray(c.args[c.syntax.repeat_from:], dtype=np.float64)
-        return _frozen(values[0::2] + 1j * values[1::2])
-
-    @_derived
-    def rx_phase_comp(self) -> np.ndarray | None:
-        """Phase compensation per virtual channel of this frame, complex128 ``(n_virtual,)``.
-
-        The SDK applies coefficient ``slot * n_rx + rx`` to TDM slot ``slot``
-        and RX ``rx``: the first ``n_virtual`` coefficients. ``None`` when the
-        command is absent or has fewer coefficients than virtual channels.
-        """
-        values = self.rx_phase_comp_all
-        if values is None or values.size < self.n_virtual:
-            return None
-        return _frozen(values[: self.n_virtual].copy())
-
-    @_derived
-    def lvds_stream(self) -> dict | None:
-        c = self._last_applicable("lvdsStreamCfg")
-        if c is None:
-            return None
-        return {"header": bool(c["enableHeader"]), "data_format": int(c["dataFmt"]), "software": bool(c["enableSW"])}
-
-    @_derived
-    def unknown_commands(self) -> tuple:
-        """Commands this package does not know, kept verbatim."""
-        return tuple(c for c in self._commands if not c.known)
-
+    def frame_chirps(self):
+        """The plain frame's chirps (one loop); an advanced frame refuses."""
+        if self.advanced:
+            raise ConfigError(
+                "advanced frame config not supported for processing (advFrameCfg with "
+                f"{len(self.subframes)} subframes); use cfg.subframe(k) for one subframe",
+                source=self.source, command="advFrameCfg")
+        f = self.frame
+        return [self.chirps[k][0] for k in range(f.chirp_start, f.chirp_end + 1)]
 
 
 def _frozen(array):
@@ -1181,10 +974,3 @@ def _ranges(keys) -> str:
         if k is not None:
             start = prev = k
     return ", ".join(parts)
-
-
-
-
-#: Names of the derived quantities a :class:`~fmcw.config.RadarConfig` holds as attributes.
-DERIVED = tuple(name for name, value in vars(Resolver).items()
-                if isinstance(value, _derived) and not name.startswith("_"))

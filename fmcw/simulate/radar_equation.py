@@ -243,10 +243,10 @@ class Frontend:
     def if_gain_db(self, cfg) -> float:
         if self.rx_gain_db is not None:
             return float(self.rx_gain_db)
-        return float(cfg.rx_gain_db)
+        return float(cfg.sweep.rx_gain_db)
 
     def counts_per_volt(self, cfg) -> float:
-        bits = int(cfg.adc_bits)
+        bits = int(cfg.adc.adc_bits)
         return 2.0 ** (bits - 1) / float(self.adc_full_scale_v)
 
     def noise_power_v2(self, cfg) -> float:
@@ -254,8 +254,8 @@ class Frontend:
 
         Complex ADC: ``E|n|²``; real ADC: ``E[n²]`` (half the bandwidth).
         """
-        fs = float(cfg.sample_rate_hz)
-        band = fs if cfg.complex_adc else fs / 2.0
+        fs = float(cfg.adc.sample_rate_hz)
+        band = fs if cfg.adc.complex_adc else fs / 2.0
         g = 10.0 ** (self.if_gain_db(cfg) / 10.0)
         return thermal_noise_power_w(band, self.noise_figure_db, self.temperature_k) * g * float(self.impedance_ohm)
 
@@ -268,8 +268,8 @@ class Frontend:
         f = np.abs(np.asarray(beat_hz, dtype=np.float64))
         h = np.ones_like(f)
         if self.if_lowpass_fraction is not None:
-            fs = float(cfg.sample_rate_hz)
-            top = fs if cfg.complex_adc else fs / 2.0
+            fs = float(cfg.adc.sample_rate_hz)
+            top = fs if cfg.adc.complex_adc else fs / 2.0
             fc = float(self.if_lowpass_fraction) * top
             h = h / np.sqrt(1.0 + (f / fc) ** (2 * int(self.if_lowpass_order)))
         if self.if_highpass_hz is not None:
@@ -342,7 +342,7 @@ class Frontend:
 def tx_backoff_db(cfg) -> float:
     """The profile's TX output-power back-off in dB.
 
-    ``cfg.profile.tx_out_power_backoff``: TI's profileCfg ``txOutPower``,
+    ``cfg.sweep.tx_out_power_backoff``: TI's profileCfg ``txOutPower``,
     1 dB steps (0 in TI's demo profiles).
     """
-    return float(cfg.profile.tx_out_power_backoff)
+    return float(cfg.sweep.tx_out_power_backoff)

@@ -104,7 +104,7 @@ def run_simulation(cfg, scene_kind: str, n_frames: int, seed: int, output, *, po
             path = out / r.name / CAPTURE_NAMES[capture_format]
             written = write_capture(path, scratch[r.name], cfg, format=capture_format)
             side = write_capture_profile(written[0], cfg, capture_format=capture_format, files=written,
-                                         stream_bytes=n_frames * cfg.frame_bytes, n_frames=n_frames,
+                                         stream_bytes=n_frames * cfg.adc.frame_bytes, n_frames=n_frames,
                                          written_by="fmcw simulate", extra={"radar": r.name, "scene": "../scene.json"})
             rel = lambda q: Path(q).relative_to(out).as_posix()  # noqa: E731
             captures[r.name] = {"format": capture_format, "files": [rel(w) for w in written],

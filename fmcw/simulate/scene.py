@@ -412,10 +412,7 @@ class SceneSimulator:
 
     def pose_time_s(self, k: int) -> float:
         """Time at which people are posed for frame ``k``: the centre of its active chirps."""
-        active = getattr(self.cfg, "active_frame_time_s", None)
-        if active is None:
-            active = len(self.cfg.tx_order) * int(self.cfg.n_loops) * float(self.cfg.chirp_period_s)
-        return self.frame_start_s(k) + 0.5 * float(active)
+        return self.frame_start_s(k) + 0.5 * float(self.cfg.tdm.active_frame_time_s)
 
     def frame(self, k: int) -> dict:
         """int16 ADC frame ``k`` of every radar, ``{radar name: frame}``."""

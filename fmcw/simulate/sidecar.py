@@ -148,7 +148,7 @@ def write_sidecar(path, *, cfg, scene, n_frames: int, start_utc: _dt.datetime, f
         "radars": radars,
         "frames": {
             "n_frames": int(n_frames),
-            "frame_period_s": float(cfg.frame_period_s),
+            "frame_period_s": float(cfg.timing.frame_period_s),
             "start_utc": utc_iso(start),
             "frame_start_s": frame_start_s,
             "frame_start_utc": stamps,

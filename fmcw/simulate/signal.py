@@ -109,31 +109,28 @@ MODES = ("fast", "exact")
 
 _TWO_PI = 2.0 * math.pi
 
-_REQUIRED = ("tx_order", "rx_channels", "n_loops", "n_samples", "start_frequency_hz", "slope_hz_per_s",
-             "sample_rate_hz", "idle_time_s", "adc_start_time_s", "frame_period_s", "wavelength_m", "chirp_period_s",
-             "adc_bits", "complex_adc")
-
-
-def _cfg(cfg, name):
-    try:
-        return getattr(cfg, name)
-    except AttributeError:
-        raise ParameterError(f"cfg has no property {name!r}; a RadarConfig is expected") from None
+#: The profile parts the simulator reads (:class:`fmcw.config.Timing`, :class:`~fmcw.config.Adc`,
+#: :class:`~fmcw.config.Sweep`); reading one of an advanced frame raises its ConfigError.
+_PARTS = ("timing", "adc", "sweep")
 
 
 def _check_cfg(cfg):
-    for name in _REQUIRED:
-        _cfg(cfg, name)
-    if int(cfg.n_samples) < 1 or int(cfg.n_loops) < 1 or len(cfg.tx_order) < 1 or len(cfg.rx_channels) < 1:
+    for name in _PARTS:
+        try:
+            getattr(cfg, name)
+        except AttributeError:
+            raise ParameterError(f"cfg has no property {name!r}; a RadarConfig is expected") from None
+    timing, adc = cfg.timing, cfg.adc
+    if int(adc.n_samples) < 1 or int(timing.n_loops) < 1 or len(timing.tx_order) < 1 or len(adc.rx_channels) < 1:
         raise ParameterError(
-            f"cfg describes an empty frame: n_loops={cfg.n_loops}, n_samples={cfg.n_samples}, "
-            f"tx_order={tuple(cfg.tx_order)}, rx_channels={tuple(cfg.rx_channels)}")
-    if float(cfg.sample_rate_hz) <= 0:
-        raise ParameterError(f"sample_rate_hz = {cfg.sample_rate_hz!r} is outside the allowed range (0, inf)")
+            f"cfg describes an empty frame: n_loops={timing.n_loops}, n_samples={adc.n_samples}, "
+            f"tx_order={tuple(timing.tx_order)}, rx_channels={tuple(adc.rx_channels)}")
+    if float(adc.sample_rate_hz) <= 0:
+        raise ParameterError(f"sample_rate_hz = {adc.sample_rate_hz!r} is outside the allowed range (0, inf)")
 
 
 def _chirp_period_s(cfg) -> float:
-    return float(_cfg(cfg, "chirp_period_s"))
+    return float(cfg.timing.chirp_period_s)
 
 
 def effective_slope_hz_per_s(cfg, quantize: bool = False) -> float:
@@ -145,36 +142,37 @@ def effective_slope_hz_per_s(cfg, quantize: bool = False) -> float:
 
     Examples
     --------
-    >>> class C: slope_hz_per_s = 60.012e12; start_frequency_hz = 77e9
-    >>> round(effective_slope_hz_per_s(C(), True) / 1e12, 4)
+    >>> from fmcw.config import RadarConfig
+    >>> cfg = RadarConfig.default()                  # 60.012 MHz/us from 77 GHz
+    >>> round(effective_slope_hz_per_s(cfg, True) / 1e12, 4)
     60.0117
     """
-    slope = float(cfg.slope_hz_per_s)
+    slope = float(cfg.sweep.slope_hz_per_s)
     if not quantize:
         return slope
-    base = 3.6e9 if float(cfg.start_frequency_hz) > 70e9 else 2.7e9
+    base = 3.6e9 if float(cfg.sweep.start_frequency_hz) > 70e9 else 2.7e9
     lsb = base * 900.0 / 2.0 ** 26 * 1e6  # Hz/s
     return round(slope / lsb) * lsb
 
 
 def frame_start_s(cfg, frame_index: int = 0) -> float:
     """Absolute start time of frame ``frame_index`` on the simulation clock, seconds."""
-    return int(frame_index) * float(cfg.frame_period_s)
+    return int(frame_index) * float(cfg.timing.frame_period_s)
 
 
 def _first_sample_times(cfg, frame_index):
     """Time of sample 0 of each slot in loop 0, ``(n_slots,)``, and the loop period."""
     tc = _chirp_period_s(cfg)
-    n_slots = len(cfg.tx_order)
-    t0 = frame_start_s(cfg, frame_index) + float(cfg.idle_time_s) + float(cfg.adc_start_time_s)
+    n_slots = len(cfg.timing.tx_order)
+    t0 = frame_start_s(cfg, frame_index) + float(cfg.timing.idle_time_s) + float(cfg.timing.adc_start_time_s)
     return t0 + tc * np.arange(n_slots, dtype=np.float64), tc * n_slots
 
 
 def sample_times_s(cfg, frame_index: int = 0) -> np.ndarray:
     """Absolute time of every ADC sample, float64 ``(n_loops, n_slots, n_samples)`` seconds."""
     first, loop_period = _first_sample_times(cfg, frame_index)
-    loops = np.arange(int(cfg.n_loops))[:, None, None] * loop_period
-    n = np.arange(int(cfg.n_samples))[None, None, :] / float(cfg.sample_rate_hz)
+    loops = np.arange(int(cfg.timing.n_loops))[:, None, None] * loop_period
+    n = np.arange(int(cfg.adc.n_samples))[None, None, :] / float(cfg.adc.sample_rate_hz)
     return first[None, :, None] + loops + n
 
 
@@ -210,8 +208,8 @@ def radar_geometry(cfg, board=None, mounting=None) -> RadarGeometry:
         board = get_board(board)
     if mounting is None:
         mounting = Mounting()
-    tx_index = board._check_tx(cfg.tx_order)
-    rx_index = board._check_rx(cfg.rx_channels)
+    tx_index = board._check_tx(cfg.timing.tx_order)
+    rx_index = board._check_rx(cfg.adc.rx_channels)
     tx = mounting.board_to_world(board.tx_positions_m()[list(tx_index)])
     rx = mounting.board_to_world(board.rx_positions_m()[list(rx_index)])
     return RadarGeometry(np.ascontiguousarray(tx), np.ascontiguousarray(rx), tx_index, rx_index, board, mounting)
@@ -243,7 +241,7 @@ def _amplitudes(cfg, scat: Scatterer, geom: RadarGeometry, frontend: Frontend, t
     end's own methods.
     """
     pos = np.ascontiguousarray(scat.position_at(t_mid))
-    lam = float(cfg.wavelength_m)
+    lam = float(cfg.sweep.wavelength_m)
     n_k, n_slots, n_rx = pos.shape[0], geom.tx_m.shape[0], geom.rx_m.shape[0]
     d_tx = np.empty((n_k, n_slots))
     d_rx = np.empty((n_k, n_rx))
@@ -738,7 +736,7 @@ def _prepare(cfg, scatterers, board, mounting, frontend, frame_index):
     frontend = Frontend() if frontend is None else frontend
     geom = radar_geometry(cfg, board, mounting)
     t_first, loop_period = _first_sample_times(cfg, frame_index)
-    n_loops = int(cfg.n_loops)
+    n_loops = int(cfg.timing.n_loops)
     t_mid = float(t_first[0] + 0.5 * n_loops * loop_period)
     if len(scatterers):
         amp = _amplitudes(cfg, scatterers, geom, frontend, t_mid)
@@ -779,12 +777,12 @@ def _synthesize(cfg, scatterers, board, mounting, frame_index, mode, frontend, l
         raise ParameterError(f"loops_per_block = {loops_per_block!r} is outside the allowed range [1, n_loops]")
     cfg, scat, frontend, geom, t_first, loop_period, amp = _prepare(cfg, scatterers, board, mounting, frontend,
                                                                      frame_index)
-    n_loops, n_samples = int(cfg.n_loops), int(cfg.n_samples)
+    n_loops, n_samples = int(cfg.timing.n_loops), int(cfg.adc.n_samples)
     n_slots, n_rx = len(geom.tx_index), len(geom.rx_index)
-    fs = float(cfg.sample_rate_hz)
-    f0 = float(cfg.start_frequency_hz)
+    fs = float(cfg.adc.sample_rate_hz)
+    f0 = float(cfg.sweep.start_frequency_hz)
     slope = effective_slope_hz_per_s(cfg, frontend.quantize_slope)
-    adc_start = float(cfg.adc_start_time_s)
+    adc_start = float(cfg.timing.adc_start_time_s)
     shape = (n_loops, n_slots, n_rx, n_samples)
     if len(scat) == 0:
         parts = np.zeros((2, 1) + shape)
@@ -829,11 +827,11 @@ def static_if_signal(cfg, scatterers, board=None, mounting=None, frontend: Front
     if len(scatterers) and np.any(scatterers.velocity_mps != 0):
         raise ParameterError("static_if_signal needs static points (zero velocity)")
     cfg, scat, frontend, geom, t_first, loop_period, amp = _prepare(cfg, scatterers, board, mounting, frontend, 0)
-    out = np.zeros((1, len(geom.tx_index), len(geom.rx_index), int(cfg.n_samples)), np.complex128)
+    out = np.zeros((1, len(geom.tx_index), len(geom.rx_index), int(cfg.adc.n_samples)), np.complex128)
     if len(scat):
         _exact_kernel(scat.position_m, scat.velocity_mps, scat.time_s, amp, geom.tx_m, geom.rx_m, t_first,
-                      loop_period, float(cfg.sample_rate_hz), float(cfg.start_frequency_hz),
-                      effective_slope_hz_per_s(cfg, frontend.quantize_slope), float(cfg.adc_start_time_s), out)
+                      loop_period, float(cfg.adc.sample_rate_hz), float(cfg.sweep.start_frequency_hz),
+                      effective_slope_hz_per_s(cfg, frontend.quantize_slope), float(cfg.timing.adc_start_time_s), out)
     return out[0]
 
 
@@ -866,7 +864,7 @@ def if_signal(cfg, scatterers, board=None, mounting=None, frame_index: int = 0, 
     mounting : fmcw.boards.Mounting, optional
         Where the board sits, default at the origin looking along +y.
     frame_index : int
-        Frame number; frame ``k`` starts at ``k * cfg.frame_period_s``.
+        Frame number; frame ``k`` starts at ``k * cfg.timing.frame_period_s``.
     mode : {"fast", "exact"}
     frontend : Frontend, optional
         Powers, gains, ADC scale and channel errors (default ideal).
@@ -885,16 +883,16 @@ def if_signal(cfg, scatterers, board=None, mounting=None, frame_index: int = 0, 
     """
     parts, _ = _synthesize(cfg, scatterers, board, mounting, frame_index, mode, frontend, loops_per_block,
                            fast_order)
-    return _combine(parts, int(cfg.n_loops))
+    return _combine(parts, int(cfg.timing.n_loops))
 
 
 def _leakage(cfg, frontend, geom, f0, slope):
     """Static TX-to-RX coupling: the same return on every chirp, ``(S, R, N)`` counts."""
-    n = np.arange(int(cfg.n_samples))
-    u = float(cfg.adc_start_time_s) + n / float(cfg.sample_rate_hz)
+    n = np.arange(int(cfg.adc.n_samples))
+    u = float(cfg.timing.adc_start_time_s) + n / float(cfg.adc.sample_rate_hz)
     tau = 2.0 * float(frontend.leakage_range_m) / SPEED_OF_LIGHT_MPS
     ph = _TWO_PI * (f0 * tau + slope * tau * u - 0.5 * slope * tau * tau)
-    full = 2.0 ** (int(cfg.adc_bits) - 1)
+    full = 2.0 ** (int(cfg.adc.adc_bits) - 1)
     amp = full * 10.0 ** (float(frontend.leakage_dbfs) / 20.0)
     tx_g, rx_g = frontend.channel_gains(geom.board.n_tx, geom.board.n_rx)
     chan = tx_g[list(geom.tx_index)][:, None] * rx_g[list(geom.rx_index)][None, :]
@@ -902,7 +900,7 @@ def _leakage(cfg, frontend, geom, f0, slope):
 
 
 def _adc(parts, cfg, frontend, noise, rng, rx_index):
-    bits = int(_cfg(cfg, "adc_bits"))
+    bits = int(cfg.adc.adc_bits)
     if not 2 <= bits <= 16:
         raise ParameterError(f"adc_bits = {bits!r} is outside the allowed range [2, 16]")
     lo, hi = -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
@@ -914,12 +912,12 @@ def _adc(parts, cfg, frontend, noise, rng, rx_index):
     dc_n = len(frontend.dc_offset_counts) if np.ndim(frontend.dc_offset_counts) else max(rx_index) + 1
     dc = np.ascontiguousarray(frontend.dc_offsets(dc_n)[list(rx_index)], dtype=np.complex128)
     noise_rms = frontend.noise_rms_counts(cfg) if noise else 0.0
-    shape = (int(cfg.n_loops),) + parts.shape[3:]
+    shape = (int(cfg.timing.n_loops),) + parts.shape[3:]
     if parts.shape[1] * parts.shape[2] < shape[0]:
-        raise ParameterError(f"signal has {parts.shape[1] * parts.shape[2]} loops; cfg.n_loops = {shape[0]}")
+        raise ParameterError(f"signal has {parts.shape[1] * parts.shape[2]} loops; cfg.timing.n_loops = {shape[0]}")
     # (P, nb, Lb, S, R, N) -> (P, nb, S, Lb, R, N): the fast mode's product layout, C-contiguous (no copy)
     parts = np.ascontiguousarray(parts.transpose(0, 1, 3, 2, 4, 5))
-    complex_adc = bool(_cfg(cfg, "complex_adc"))
+    complex_adc = bool(cfg.adc.complex_adc)
     n_values = int(np.prod(shape))
     if noise_rms > 0.0:
         # complex: plane 0 is I, plane 1 is Q; real: both planes, flattened

@@ -691,8 +691,8 @@ class EmulatedBoard:
         gui = self._gui
         kwargs = {}
         # the demo's FFT sizes: a real ADC's range FFT keeps its positive half
-        n_range = int(self.cfg.range_fft_size) // (1 if self.cfg.complex_adc else 2)
-        n_doppler = int(self.cfg.doppler_fft_size)
+        n_range = int(self.cfg.adc.range_fft_size) // (1 if self.cfg.complex_adc else 2)
+        n_doppler = int(self.cfg.tdm.doppler_fft_size)
         want_det = gui.get("range_profile") or gui.get("noise_profile") or gui.get("range_doppler_heatmap")
         if radar is not None:
             if want_det:

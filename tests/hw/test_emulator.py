@@ -72,8 +72,8 @@ def test_stream_points_round_trip():
         np.testing.assert_allclose(f.cloud.x_m, sent.x_m, rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(f.cloud.velocity_mps, sent.velocity_mps, rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(f.cloud.snr_db, sent.snr_db, atol=0.051)
-        assert f.range_profile.shape == (cfg.range_fft_size,)
-        assert f.noise_profile.shape == (cfg.range_fft_size,)
+        assert f.range_profile.shape == (cfg.adc.range_fft_size,)
+        assert f.noise_profile.shape == (cfg.adc.range_fft_size,)
         assert f.stats is not None and f.temperature is not None and f.temperature.valid
         assert f.range_doppler_heatmap is None
 
@@ -102,8 +102,8 @@ def test_heatmaps_and_sdk2_points():
                 board.sensor_stop()
     f = frames[0]
     assert f.sdk_version[0] == 2 and len(f.cloud) > 0
-    assert f.range_doppler_heatmap.shape == (cfg.range_fft_size, cfg.doppler_fft_size)
-    assert f.azimuth_heatmap.shape == (cfg.range_fft_size, cfg.n_virtual)
+    assert f.range_doppler_heatmap.shape == (cfg.adc.range_fft_size, cfg.tdm.doppler_fft_size)
+    assert f.azimuth_heatmap.shape == (cfg.adc.range_fft_size, cfg.n_virtual)
     sent = scene_points(_TARGETS, f.frame_number, cfg)
     np.testing.assert_array_equal(f.cloud.range_bin, sent.range_bin)
     np.testing.assert_allclose(f.cloud.y_m, sent.y_m, atol=2 ** -9)

@@ -114,7 +114,7 @@ def test_point_target_through_simulator_and_chain(cfg):
         np.testing.assert_allclose(f.cloud.y_m, again.y_m, rtol=1e-6, atol=1e-6)
         # range profile: the detection matrix at zero Doppler, sum of log2 magnitudes in Q9
         np.testing.assert_array_equal(f.range_profile, independent.detection_q9()[:, 0])
-        assert f.range_profile.shape == (cfg.range_fft_size,)
+        assert f.range_profile.shape == (cfg.adc.range_fft_size,)
         r_bin = round((TARGET["range_m"] + TARGET["velocity_mps"] * f.frame_number * cfg.frame_period_s)
                       / cfg.range_bin_m())
         assert abs(int(np.argmax(f.range_profile)) - r_bin) <= 1
@@ -138,7 +138,7 @@ def test_heatmaps_and_profiles_come_from_the_detection_matrix(cfg):
     peak = np.unravel_index(int(np.argmax(f.range_doppler_heatmap)), f.range_doppler_heatmap.shape)
     assert abs(int(peak[0]) - r_bin) <= 1 and peak[1] == 0
     np.testing.assert_array_equal(f.range_doppler_heatmap[:, 0], f.range_profile)
-    np.testing.assert_array_equal(f.range_doppler_heatmap[:, c.doppler_fft_size // 2], f.noise_profile)
+    np.testing.assert_array_equal(f.range_doppler_heatmap[:, c.tdm.doppler_fft_size // 2], f.noise_profile)
     db = 20 * math.log10(2) / 512 / c.n_virtual  # Q9 sum over antennas -> dB per antenna
     assert (float(f.range_profile[r_bin]) - float(f.noise_profile[r_bin])) * db > 30.0
     # azimuth heatmap: the target's zero-Doppler spectrum across the virtual array points to -30°

@@ -119,7 +119,7 @@ def test_points_use_config_bins():
     f = parse_packet(build_packet(1, pc), cfg)
     assert f.cloud.range_bin[0] == round(2.0 / cfg.range_bin_m())
     assert f.cloud.doppler_bin[0] == 3
-    rd = np.zeros((cfg.range_fft_size, cfg.doppler_fft_size), np.uint16)
+    rd = np.zeros((cfg.adc.range_fft_size, cfg.tdm.doppler_fft_size), np.uint16)
     f = parse_packet(build_packet(1, None, range_doppler_heatmap=rd), cfg)
     assert f.range_doppler_heatmap.shape == rd.shape
 

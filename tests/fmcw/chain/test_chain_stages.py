@@ -198,8 +198,8 @@ def test_public_steps_equal_chain_stages_three_tx_elevation_mounted():
 def test_chain_uses_the_profiles_bin_sizes(cfg):
     s = Chain(cfg, n_range_fft=256).settings
     assert s.range_bin_m == cfg.range_bin_m(256)
-    assert s.velocity_bin_mps == cfg.velocity_bin_mps(cfg.doppler_fft_size)
-    assert s.n_range_fft == 256 and s.n_doppler == cfg.doppler_fft_size
+    assert s.velocity_bin_mps == cfg.velocity_bin_mps(cfg.tdm.doppler_fft_size)
+    assert s.n_range_fft == 256 and s.n_doppler == cfg.tdm.doppler_fft_size
 
 
 def test_stage_parameters_are_named(cfg):

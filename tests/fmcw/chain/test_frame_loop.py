@@ -71,7 +71,7 @@ def test_frame_k_is_the_same_from_every_path(sim, tmp_path):
     folder, mount = sim
     cfg = RadarConfig.from_text((folder / "R-1" / "adc_data.bin.cfg").read_text()) \
         if (folder / "R-1" / "adc_data.bin.cfg").is_file() else _cfg()
-    assert cfg.calib_dc_range_sig.enabled
+    assert cfg.processing.calib_dc_range_sig.enabled
     ref = _process(sim, f"{K}:", tmp_path, "from_k")[K]
     _same(_process(sim, "0:", tmp_path, "from_0")[K], ref)
     _same(_process(sim, f"{K}:{K + 1}", tmp_path, "only_k")[K], ref)

@@ -53,7 +53,7 @@ def test_default_is_the_mmpose_profile():
     assert round(cfg.range_resolution_m * 100, 1) == 4.9
     assert round(cfg.max_range_m, 1) == 6.2
     assert round(cfg.max_velocity_mps, 1) == 5.2
-    assert cfg.frame_period_s == pytest.approx(0.05) and round(cfg.frame_rate_hz) == 20
+    assert cfg.frame_period_s == pytest.approx(0.05) and round(cfg.tdm.frame_rate_hz) == 20
     # exact formulas
     b = 60.012e12 * 128 / 2.5e6
     fc = 77e9 + 60.012e12 * (7e-6 + 64 / 2.5e6)
@@ -70,29 +70,29 @@ def test_default_is_the_mmpose_profile():
     assert cfg.complex_adc and cfg.iq_swap and cfg.adc_bits == 16 and cfg.rx_gain_db == 30
     assert cfg.start_frequency_hz == 77e9 and cfg.sample_rate_hz == 2.5e6
     assert cfg.idle_time_s == 30e-6 and cfg.adc_start_time_s == 7e-6 and cfg.ramp_end_time_s == 62e-6
-    assert cfg.tx_start_time_s == 1e-6 and cfg.n_frames == 0
+    assert cfg.profile.tx_start_time_s == 1e-6 and cfg.n_frames == 0
 
 
 def test_default_processing_settings():
     cfg = RadarConfig.default()
-    r, d = cfg.cfar_range, cfg.cfar_doppler
+    r, d = cfg.processing.cfar_range, cfg.processing.cfar_doppler
     assert (r.direction, r.average_mode, r.window_cells, r.guard_cells, r.divide_shift, r.cyclic) == (
         "range", "CASO", 8, 4, 3, False)
     assert (d.direction, d.average_mode, d.window_cells, d.guard_cells, d.divide_shift, d.cyclic) == (
         "doppler", "CA", 4, 2, 3, True)
     assert r.threshold_db == d.threshold_db == 15.0 and r.dialect == "3.x"
     assert r.peak_grouping and d.peak_grouping
-    assert cfg.peak_grouping.range_enabled and cfg.peak_grouping.doppler_enabled
-    assert cfg.multi_obj_beamforming.enabled and cfg.multi_obj_beamforming.threshold == 0.5
-    assert cfg.clutter_removal is True and cfg.extended_max_velocity is False
-    assert cfg.calib_dc_range_sig.enabled is False and cfg.calib_dc_range_sig.negative_bin_index == -5
-    assert cfg.aoa_fov.min_azimuth_deg == -90 and cfg.aoa_fov.max_elevation_deg == 90
-    assert cfg.cfar_fov_range_m == (0.25, 6.0)
-    assert cfg.cfar_fov_velocity_mps == (-5.15, 5.15)
-    assert cfg.range_bias_m == 0.0
-    assert cfg.rx_phase_comp.dtype == np.complex128 and cfg.rx_phase_comp.shape == (8,)
-    np.testing.assert_array_equal(cfg.rx_phase_comp, np.ones(8))
-    assert cfg.lvds_stream == {"header": False, "data_format": 1, "software": False}
+    assert cfg.processing.peak_grouping.range_enabled and cfg.processing.peak_grouping.doppler_enabled
+    assert cfg.processing.multi_obj_beamforming.enabled and cfg.processing.multi_obj_beamforming.threshold == 0.5
+    assert cfg.processing.clutter_removal is True and cfg.processing.extended_max_velocity is False
+    assert cfg.processing.calib_dc_range_sig.enabled is False and cfg.processing.calib_dc_range_sig.negative_bin_index == -5
+    assert cfg.processing.aoa_fov.min_azimuth_deg == -90 and cfg.processing.aoa_fov.max_elevation_deg == 90
+    assert cfg.processing.cfar_fov_range_m == (0.25, 6.0)
+    assert cfg.processing.cfar_fov_velocity_mps == (-5.15, 5.15)
+    assert cfg.processing.range_bias_m == 0.0
+    assert cfg.processing.rx_phase_comp.dtype == np.complex128 and cfg.processing.rx_phase_comp.shape == (8,)
+    np.testing.assert_array_equal(cfg.processing.rx_phase_comp, np.ones(8))
+    assert cfg.layout.lvds_stream == {"header": False, "data_format": 1, "software": False}
 
 
 def test_load_config():
@@ -156,24 +156,24 @@ def test_sdk2_cfar_threshold_converted_with_tis_formula(data_file):
     # virtual antennas); xWR14xx Tcli = 512 x TdB / 6 (Q9).
     cfg = _parse_quiet(data_file("cfg/ti_mmwave_rospkg/1642es2_short_range.cfg"))
     assert cfg.n_virtual == 8
-    assert cfg.cfar_range.threshold_raw == 3072
-    assert cfg.cfar_range.threshold_db == pytest.approx(6 * 3072 / (256 * 8))
-    assert cfg.cfar_range.dialect == "2.x"
+    assert cfg.processing.cfar_range.threshold_raw == 3072
+    assert cfg.processing.cfar_range.threshold_db == pytest.approx(6 * 3072 / (256 * 8))
+    assert cfg.processing.cfar_range.dialect == "2.x"
     # peakGrouping -1 1 0 1 1 255: range off, Doppler on
-    assert cfg.cfar_range.peak_grouping is False and cfg.cfar_doppler.peak_grouping is True
-    pg = cfg.peak_grouping
+    assert cfg.processing.cfar_range.peak_grouping is False and cfg.processing.cfar_doppler.peak_grouping is True
+    pg = cfg.processing.peak_grouping
     assert (pg.scheme, pg.range_enabled, pg.doppler_enabled, pg.start_range_index, pg.end_range_index) == (
         1, False, True, 1, 255)
     long_range = _parse_quiet(data_file("cfg/ti_mmwave_rospkg/1642es2_long_range.cfg"))
     assert long_range.n_virtual == 4
-    assert long_range.cfar_doppler.threshold_db == pytest.approx(6 * 1200 / (256 * 4))
+    assert long_range.processing.cfar_doppler.threshold_db == pytest.approx(6 * 1200 / (256 * 4))
     xwr14 = _parse_quiet(data_file("cfg/ti_mmwave_rospkg/1443es1_mid_range_3d.cfg"))
-    assert xwr14.threshold_family == "xwr14xx"
-    assert xwr14.cfar_range.threshold_db == pytest.approx(6 * 4000 / 512)
-    assert xwr14.cfar_doppler is None  # the SDK 1.x xWR14xx demo has CFAR along range only
+    assert xwr14.processing.threshold_family == "xwr14xx"
+    assert xwr14.processing.cfar_range.threshold_db == pytest.approx(6 * 4000 / 512)
+    assert xwr14.processing.cfar_doppler is None  # the SDK 1.x xWR14xx demo has CFAR along range only
     # a device given explicitly decides the formula
     as16 = _parse_quiet(data_file("cfg/ti_mmwave_rospkg/1443es1_mid_range_3d.cfg"), device="xwr16xx")
-    assert as16.cfar_range.threshold_db == pytest.approx(6 * 4000 / (256 * 12))
+    assert as16.processing.cfar_range.threshold_db == pytest.approx(6 * 4000 / (256 * 12))
 
 
 def test_1443_profile_typo_read_like_the_firmware(data_file):
@@ -195,7 +195,7 @@ def test_1443_sdk1_adcbuf_form(data_file):
     cfg = _parse_quiet(data_file("cfg/ti_mmwave_rospkg/1443es1_mid_range_3d.cfg"))
     assert cfg.complex_adc and cfg.iq_swap  # adcbufCfg 0 1 0 1: complex, SampleSwap 1
     assert cfg.frame_bytes == 16 * 3 * 4 * 208 * 4
-    assert cfg.rx_phase_comp.shape == (12,)
+    assert cfg.processing.rx_phase_comp.shape == (12,)
 
 
 def test_unknown_commands_kept_and_reported(data_file):
@@ -211,7 +211,7 @@ def test_unknown_commands_kept_and_reported(data_file):
     assert "trackingCfg 1 2 250 20 52 82 50 90\n" in text
     assert text.index("trackingCfg") < text.index("sensorStart")
     assert len([w for w in cfg.warnings if "unknown command" in w]) == 7
-    assert cfg.clutter_removal is True and cfg.extended_max_velocity is True
+    assert cfg.processing.clutter_removal is True and cfg.processing.extended_max_velocity is True
 
 
 def test_pcap_profile(data_file):

@@ -103,7 +103,7 @@ def test_replace():
     assert small.slope_hz_per_s == cfg.slope_hz_per_s and small.device == "xwr16xx"
     assert small != cfg and RadarConfig.from_text(small.to_text()) == small
     one = cfg.replace(tx_order=(1,))
-    assert one.tx_order == (1,) and one.n_virtual == 4 and one.tx_enabled == (1,)
+    assert one.tx_order == (1,) and one.n_virtual == 4 and one.layout.tx_enabled == (1,)
     three = cfg.replace(tx_order=(0, 1, 0))
     assert three.tx_order == (0, 1, 0) and three.chirps_per_frame == 384
     swapped = cfg.replace(iq_swap=False, rx_channels=(0, 1), rx_gain_db=36)

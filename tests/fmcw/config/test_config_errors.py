@@ -205,8 +205,8 @@ def test_advanced_frame_refused_for_processing(data_file):
     sub2 = cfg.subframe(2)
     assert not sub2.is_advanced and sub2.n_samples == 104 and sub2.n_loops == 64
     assert sub2.frame_period_s == pytest.approx(0.4)  # the whole advanced frame: 4 x 100 ms
-    assert sub2.cfar_range.threshold_db == 9.3 and sub2.multi_obj_beamforming.enabled is False
-    assert sub2.cfar_fov_range_m == (33.75, 93.75)
+    assert sub2.processing.cfar_range.threshold_db == 9.3 and sub2.processing.multi_obj_beamforming.enabled is False
+    assert sub2.processing.cfar_fov_range_m == (33.75, 93.75)
     with pytest.raises(ConfigError):
         cfg.subframe(4)
     summary = cfg.summary()
@@ -231,7 +231,7 @@ def test_advanced_frame_errors():
 def test_tx_order_needs_one_tx_per_chirp():
     text = sub("chirpCfg 1 1 0 0 0 0 0 2", "chirpCfg 1 1 0 0 0 0 0 3")
     cfg = RadarConfig.from_text(text, warn=False)
-    assert cfg.tx_masks == (1, 3) and cfg.n_tx == 2
+    assert cfg.tdm.tx_masks == (1, 3) and cfg.n_tx == 2
     with pytest.raises(ConfigError, match="exactly one TX per chirp"):
         cfg.tx_order
 
@@ -389,7 +389,7 @@ def test_redefinition_counts_and_lines_are_exact():
     first = line_of(text, "chirpCfg 0 1")
     assert cfg.warnings == [f"<string>: chirpCfg redefined 2 times, lines {first}..{first + 1} (chirps 0..1); "
                             "the last definition of each chirp counts"]
-    assert cfg.tx_masks == (1, 2)  # the last definition of each chirp
+    assert cfg.tdm.tx_masks == (1, 2)  # the last definition of each chirp
 
 
 def test_repeated_numeric_prefix_notes_are_aggregated():

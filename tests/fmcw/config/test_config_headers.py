@@ -160,12 +160,12 @@ def _sdk_derived(cfg, fraction):
         "Ramp Slope": cfg.slope_hz_per_s / 1e12,
         "Num ADC Samples": cfg.n_samples,
         "ADC Sampling Rate": cfg.sample_rate_hz / 1e6,
-        "ADC Collection Time": cfg.sampling_time_s * 1e6,
+        "ADC Collection Time": cfg.sweep.sampling_time_s * 1e6,
         "Extra ramp time required (start time)": cfg.adc_start_time_s * 1e6,
         "Chirp time (end time - start time)": (cfg.ramp_end_time_s - cfg.adc_start_time_s) * 1e6,
         "Chirp duration (end time)": cfg.ramp_end_time_s * 1e6,
         "Sweep BW (useful)": cfg.bandwidth_hz / 1e6,
-        "Total BW": cfg.ramp_bandwidth_hz / 1e6,
+        "Total BW": cfg.sweep.ramp_bandwidth_hz / 1e6,
         f"Max beat freq ({fraction:.0%} of ADC sampling rate)": fraction * cfg.sample_rate_hz / 1e6,
         f"Max beat freq ({fraction:.0%} of ADC sampling rate)".replace("%", " %"): fraction * cfg.sample_rate_hz / 1e6,
         "Max distance (80%)": fraction * cfg.max_range_m * k,
@@ -183,10 +183,10 @@ def _sdk_derived(cfg, fraction):
         "Velocity resolution": cfg.velocity_bin_mps() * (lam0 / cfg.wavelength_m),
         "Velocity resolution (m/s per 2D-FFT bin)": cfg.velocity_bin_mps() * (lam0 / cfg.wavelength_m),
         "Frame time (total)": cfg.active_frame_time_s * 1e3,
-        "Frame time (active)": cfg.ramp_frame_time_s * 1e3,
+        "Frame time (active)": cfg.sweep.ramp_frame_time_s * 1e3,
         "Frame time (active time)": cfg.active_frame_time_s * 1e3,
-        "Range FFT size": cfg.range_fft_size,
-        "Doppler FFT size": cfg.doppler_fft_size,
+        "Range FFT size": cfg.adc.range_fft_size,
+        "Doppler FFT size": cfg.tdm.doppler_fft_size,
     }
 
 

@@ -6,7 +6,9 @@ out (checked against TI's own units: MHz/us, GHz, us, ksps, ms), parsed again, S
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import operator
 import pickle
 import timeit
 import warnings
@@ -17,7 +19,7 @@ import pytest
 
 from fmcw.config import ConfigWarning, RadarConfig, _schema, codec
 from fmcw.config.codec import Command, parse_commands
-from fmcw.config.resolved import DERIVED, Resolver
+from fmcw.config import radar, resolved
 from fmcw.errors import ConfigError
 
 #: SI suffix a field's name must carry for its TI unit
@@ -138,7 +140,7 @@ def test_replace_writes_ti_units_and_reads_back_si(key, value, command, index, t
     assert line.split()[1 + index] == token, line
     again = RadarConfig.from_text(cfg.to_text(), warn=False)
     assert again == cfg
-    assert getattr(again, key) == pytest.approx(value, rel=1e-12)
+    assert _part_value(again, key) == pytest.approx(value, rel=1e-12)
 
 
 def test_replace_refuses_values_an_integer_field_cannot_hold():
@@ -199,10 +201,25 @@ def test_real_profiles_convert_like_tis_units(data_dir):
 # ------------------------------------------------------------ resolved once
 
 
-def test_derived_values_are_plain_attributes_computed_at_construction(monkeypatch, data_file):
+def _part_value(cfg, key):
+    """The field ``key`` of the first part that has it (timing, adc, sweep): where replace() keywords read back."""
+    part = next(p for p in (cfg.timing, cfg.adc, cfg.sweep) if key in {f.name for f in dataclasses.fields(p)})
+    return getattr(part, key)
+
+
+def _readable_names():
+    """Every name a profile answers: its parts, typed views, the summary aliases and each part's fields."""
+    names = list(radar._RESOLVED_NAMES) + list(radar.ALIASES)
+    for part, kind in radar._PART_TYPES.items():
+        names += [f"{part}.{f.name}" for f in dataclasses.fields(kind)]
+    return names
+
+
+def test_parts_are_computed_at_construction_and_never_re_parse(monkeypatch, data_file):
     cfgs = [RadarConfig.default(), _quiet(data_file("cfg/ti_mmwave_rospkg/1443es1_mid_range_3d.cfg")),
             _quiet(data_file("cfg/ti_sdk_3_5/xwr16xx_profile_advanced_subframe.cfg"))]
-    expected = [{name: _value_or_error(c, name) for name in DERIVED} for c in cfgs]
+    names = _readable_names()
+    expected = [{name: _value_or_error(c, name) for name in names} for c in cfgs]
 
     def refuse(*args, **kwargs):
         raise AssertionError("parsing or resolving after construction")
@@ -212,22 +229,31 @@ def test_derived_values_are_plain_attributes_computed_at_construction(monkeypatc
     monkeypatch.setattr(_schema, "lookup_syntax", refuse)
     monkeypatch.setattr(_schema, "field_names", refuse)
     monkeypatch.setattr(Command, "__getitem__", refuse)
-    monkeypatch.setattr(Resolver, "__init__", refuse)
+    monkeypatch.setattr(resolved._Index, "__init__", refuse)
     for cfg, values in zip(cfgs, expected):
-        for name in DERIVED:
+        for name in names:
             got = _value_or_error(cfg, name)
             if isinstance(got, np.ndarray):
                 np.testing.assert_array_equal(got, values[name])
             else:
                 assert got == values[name], name
     cfg = cfgs[0]
-    assert {"range_resolution_m", "tx_order", "cfar_range", "frame_bytes"} <= set(vars(cfg))
-    assert len(DERIVED) >= 60
+    state = set(vars(cfg))
+    assert set(resolved.PARTS) <= state  # the parts are what the instance holds ...
+    assert not state & set(radar.ALIASES)  # ... not flat copies of their fields
+    assert cfg.range_resolution_m is cfg.sweep.range_resolution_m and cfg.n_loops == cfg.tdm.n_loops
+
+
+def test_every_summary_key_is_one_field_of_one_part():
+    cfg = RadarConfig.default()
+    assert set(radar.ALIASES) | {"n_frames"} == set(RadarConfig.SUMMARY_KEYS)
+    for name, part in radar.ALIASES.items():
+        assert getattr(cfg, name) == getattr(getattr(cfg, part), name), name
 
 
 def _value_or_error(cfg, name):
     try:
-        return getattr(cfg, name)
+        return operator.attrgetter(name)(cfg)
     except ConfigError as exc:
         return ("error", str(exc))
 
@@ -239,7 +265,7 @@ def test_a_resolved_profile_is_frozen():
     with pytest.raises(FrozenInstanceError):
         del cfg.source
     with pytest.raises(ValueError, match="read-only"):
-        cfg.rx_phase_comp[0] = 2.0
+        cfg.processing.rx_phase_comp[0] = 2.0
     with pytest.raises(AttributeError, match="no attribute 'n_chirps'"):
         cfg.n_chirps
     assert cfg.n_loops == 128
@@ -247,8 +273,8 @@ def test_a_resolved_profile_is_frozen():
 
 def test_attribute_access_costs_a_lookup_not_a_scan():
     cfg = RadarConfig.default()
-    # before the split these rescanned the commands: 4-110 us each; now a dict lookup (~50 ns)
-    for name in ("tx_order", "cfar_range", "frame_bytes", "n_loops", "max_velocity_mps", "complex_adc"):
+    # before the split these rescanned the commands: 4-110 us each; now a part (a dict lookup) or its field
+    for name in ("tx_order", "processing", "frame_bytes", "n_loops", "max_velocity_mps", "complex_adc"):
         per = min(timeit.repeat(f"cfg.{name}", globals={"cfg": cfg}, number=2000, repeat=5)) / 2000
         assert per < 1e-6, (name, per)
 

@@ -93,7 +93,7 @@ def test_ti_threshold_conversions():
 
 def test_sdk2_profile_gives_the_same_log2_threshold(data_file):
     cfg = RadarConfig.from_file(data_file("cfg/ti_mmwave_rospkg/1642es2_short_range.cfg"))
-    c = cfg.cfar_range
+    c = cfg.processing.cfar_range
     p = CfarParams.from_settings(c, cfg.n_virtual)
     if c.dialect == "3.x":
         assert p.threshold == pytest.approx(ti_threshold_log2(c.threshold_raw, cfg.n_virtual, "db"))
