@@ -899,7 +899,8 @@ def _leakage(cfg, frontend, geom, f0, slope):
     return amp * chan[:, :, None] * np.exp(1j * ph)[None, None, :]
 
 
-def _adc(parts, cfg, frontend, noise, rng, rx_index):
+def _adc(parts, cfg, frontend, noise, rng, rx_index, n_loops=None):
+    """``parts`` to int16 ADC codes of ``n_loops`` loops (default the frame's, ``cfg.timing.n_loops``)."""
     bits = int(cfg.adc.adc_bits)
     if not 2 <= bits <= 16:
         raise ParameterError(f"adc_bits = {bits!r} is outside the allowed range [2, 16]")
@@ -912,9 +913,9 @@ def _adc(parts, cfg, frontend, noise, rng, rx_index):
     dc_n = len(frontend.dc_offset_counts) if np.ndim(frontend.dc_offset_counts) else max(rx_index) + 1
     dc = np.ascontiguousarray(frontend.dc_offsets(dc_n)[list(rx_index)], dtype=np.complex128)
     noise_rms = frontend.noise_rms_counts(cfg) if noise else 0.0
-    shape = (int(cfg.timing.n_loops),) + parts.shape[3:]
+    shape = (int(cfg.timing.n_loops if n_loops is None else n_loops),) + parts.shape[3:]
     if parts.shape[1] * parts.shape[2] < shape[0]:
-        raise ParameterError(f"signal has {parts.shape[1] * parts.shape[2]} loops; cfg.timing.n_loops = {shape[0]}")
+        raise ParameterError(f"signal has {parts.shape[1] * parts.shape[2]} loops; n_loops = {shape[0]}")
     # (P, nb, Lb, S, R, N) -> (P, nb, S, Lb, R, N): the fast mode's product layout, C-contiguous (no copy)
     parts = np.ascontiguousarray(parts.transpose(0, 1, 3, 2, 4, 5))
     complex_adc = bool(cfg.adc.complex_adc)
@@ -939,17 +940,6 @@ def _adc(parts, cfg, frontend, noise, rng, rx_index):
     return out
 
 
-class _LoopsOf:
-    """A view of a configuration with a given n_loops (for :func:`to_adc` on any signal)."""
-
-    def __init__(self, cfg, n_loops):
-        self._cfg = cfg
-        self.n_loops = n_loops
-
-    def __getattr__(self, name):
-        return getattr(self._cfg, name)
-
-
 def to_adc(signal_counts, cfg, frontend: Frontend | None = None, noise: bool = True, rng=None,
            rx_index=None) -> np.ndarray:
     """Thermal noise, IQ imbalance, DC offset, rounding and int16 clipping.
@@ -959,7 +949,8 @@ def to_adc(signal_counts, cfg, frontend: Frontend | None = None, noise: bool = T
     signal_counts : numpy.ndarray
         complex ``(n_loops, n_slots, n_rx, n_samples)`` from :func:`if_signal`.
     cfg : RadarConfig
-        Sample rate, ADC bits (``adc_bits``), complex or real ADC (``complex_adc``).
+        Sample rate, ADC bits and complex or real ADC (``cfg.adc``), RX gain (``cfg.sweep``); the signal's
+        own loops are kept.
     frontend : Frontend, optional
     noise : bool
         Add thermal noise ``k·T·F·Fs`` times the IF gain (real ADC: ``Fs/2``).
@@ -975,9 +966,10 @@ def to_adc(signal_counts, cfg, frontend: Frontend | None = None, noise: bool = T
 
     Examples
     --------
-    >>> class Cfg: sample_rate_hz = 2.5e6; adc_bits = 16; complex_adc = True; rx_gain_db = 30.0
+    >>> from fmcw.config import RadarConfig
+    >>> cfg = RadarConfig.default()          # 16-bit complex ADC
     >>> x = np.full((1, 1, 1, 2), 1e6 + 0.4j)
-    >>> to_adc(x, Cfg(), noise=False).tolist()
+    >>> to_adc(x, cfg, noise=False).tolist()
     [[[[[32767, 0], [32767, 0]]]]]
     """
     frontend = Frontend() if frontend is None else frontend
@@ -987,7 +979,7 @@ def to_adc(signal_counts, cfg, frontend: Frontend | None = None, noise: bool = T
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(rng)
     parts = np.stack([sig.real, sig.imag]).astype(np.float64)[:, None]
-    return _adc(parts, _LoopsOf(cfg, sig.shape[0]), frontend, noise, rng, rx_index)
+    return _adc(parts, cfg, frontend, noise, rng, rx_index, n_loops=sig.shape[0])
 
 
 def simulate_frame(cfg, scatterers, board=None, mounting=None, frame_index: int = 0, mode: str = "fast",

@@ -181,15 +181,10 @@ def test_int16_clipping(cfg):
     assert adc12.max() == 2047 and adc12.min() == -2048
 
 
-def test_to_adc_rounds_to_nearest():
-    class Cfg:
-        sample_rate_hz = 2.5e6
-        adc_bits = 16
-        complex_adc = True
-        rx_gain_db = 30.0
-
+def test_to_adc_rounds_to_nearest(cfg):
+    assert cfg.adc.adc_bits == 16 and cfg.adc.complex_adc
     x = np.array([0.4 - 0.6j, 1.6 + 2.5j, -2.4 + 0j, 1e9 - 1e9j]).reshape(1, 1, 1, 4)
-    out = to_adc(x, Cfg(), noise=False)
+    out = to_adc(x, cfg, noise=False)
     assert out[0, 0, 0].tolist() == [[0, -1], [2, 3], [-2, 0], [32767, -32768]]
 
 
