@@ -6,7 +6,7 @@ import dataclasses
 import pytest
 
 from fmcw.chain import Chain
-from fmcw.config import Adc, CfarSettings, Processing, RadarConfig, Timing
+from fmcw.config import Adc, CfarSettings, Processing, RadarConfig, Timing, radar, resolved
 from fmcw.errors import ConfigError
 
 
@@ -66,3 +66,69 @@ def test_an_advanced_frame_has_its_parts_per_subframe():
             getattr(cfg, part)
     sub = cfg.subframe(0)
     assert sub.timing.n_loops == 128 and sub.adc.n_samples == cfg.profiles[0].n_samples
+
+
+# ------------------------------------------------- built at construction, unknown names refused
+
+
+def _default_with(name, **values):
+    """The default profile's commands with command ``name`` changed (TI units), as typed Command objects."""
+    return [c.with_values(**values) if c.name == name else c for c in RadarConfig.default().commands]
+
+
+def test_an_inconsistent_profile_fails_where_it_is_built_naming_command_and_field():
+    # a frame period shorter than its 23.552 ms of chirping: refused by the constructor, not on a later read
+    with pytest.raises(ConfigError, match="shorter than the active chirping time") as info:
+        RadarConfig(_default_with("frameCfg", framePeriodicity=10.0), source="code.cfg")
+    assert (info.value.command, info.value.field, info.value.source) == ("frameCfg", "framePeriodicity", "code.cfg")
+    # adcCfg says real, adcbufCfg complex: refused when the text is loaded
+    text = RadarConfig.default().to_text().replace("adcCfg 2 1", "adcCfg 2 0")
+    with pytest.raises(ConfigError, match="disagrees") as info:
+        RadarConfig.from_text(text, source="bad.cfg", warn=False)
+    assert (info.value.command, info.value.field) == ("adcbufCfg", "adcOutputFmt")
+    assert info.value.line == next(n for n, ln in enumerate(text.splitlines(), 1) if ln.startswith("adcbufCfg"))
+
+
+def test_every_part_exists_once_construction_returns(monkeypatch):
+    cfg = RadarConfig.default()
+    built = {name: getattr(cfg, name) for name in resolved.PARTS}
+    assert set(resolved.PARTS) <= set(vars(cfg))  # in the instance already: nothing is computed on first read
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("resolved again after construction")
+
+    monkeypatch.setattr(resolved, "resolve", refuse)
+    monkeypatch.setattr(radar, "resolve", refuse)
+    for name, part in built.items():
+        assert getattr(cfg, name) is part
+        assert dataclasses.is_dataclass(part) and type(part).__dataclass_params__.frozen, name
+    assert cfg.sweep.range_resolution_m == pytest.approx(299792458.0 / (2 * cfg.sweep.bandwidth_hz))
+
+
+def test_an_unknown_attribute_raises_attribute_error_naming_its_part():
+    cfg = RadarConfig.default()
+    with pytest.raises(AttributeError, match=r"no attribute 'range_fft_size'.*cfg\.adc\.range_fft_size"):
+        cfg.range_fft_size
+    with pytest.raises(AttributeError, match=r"cfg\.processing\.cfar_range"):
+        cfg.cfar_range
+    with pytest.raises(AttributeError, match=r"no attribute 'n_loop'; did you mean 'n_loops'"):
+        cfg.n_loop
+    with pytest.raises(AttributeError, match=r"no attribute 'wibble' \(the profile's parts: layout, tdm"):
+        cfg.wibble
+    assert not hasattr(cfg, "wibble") and getattr(cfg, "wibble", 7) == 7
+    assert cfg.adc.range_fft_size == 128 and cfg.processing.cfar_range.threshold_db == 15.0
+
+
+def test_a_part_a_valid_profile_cannot_have_is_refused_as_decided_at_construction(monkeypatch):
+    text = RadarConfig.default().to_text()
+    mixed = text.replace("chirpCfg 1 1 0", "chirpCfg 1 1 1").replace(
+        "chirpCfg 0 0", "profileCfg 1 77 30 7 62 0 0 30 1 128 2500 0 0 30\nchirpCfg 0 0", 1)
+    cfg = RadarConfig.from_text(mixed, warn=False)  # a board runs it; one chirp profile it has not
+    monkeypatch.setattr(radar, "resolve", lambda *a, **k: pytest.fail("resolved again"))
+    assert cfg.tdm.n_tx == 2 and cfg.n_loops == 128 and cfg.processing.clutter_removal is True
+    for name in ("profile", "sweep", "adc", "timing", "range_resolution_m", "frame_bytes"):
+        for _ in range(2):  # a fresh error each time, never an AttributeError
+            with pytest.raises(ConfigError, match=r"use profiles \[0, 1\]") as info:
+                getattr(cfg, name)
+            assert info.value.command == "frameCfg"
+    assert not {"profile", "sweep", "adc", "timing"} & set(vars(cfg))
