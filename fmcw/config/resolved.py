@@ -13,7 +13,7 @@ the part is read.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -370,6 +370,11 @@ class Processing:
     threshold_family: str
 
 
+class _NoSuchPart(ConfigError):
+    """Raised while building a part that this valid profile cannot have; :func:`resolve` keeps it as a
+    :class:`Refusal`. Every other error while building propagates: the profile fails when it is loaded."""
+
+
 class Refusal:
     """Why a valid profile has no such part (an advanced frame's frame parts, ...): decided at construction,
     raised as a fresh :class:`~fmcw.errors.ConfigError` each time the part is read."""
@@ -471,7 +476,7 @@ def _part(build, *needs):
             return need
     try:
         return build(*needs)
-    except ConfigError as exc:
+    except _NoSuchPart as exc:
         return Refusal(exc)
 
 
@@ -492,8 +497,8 @@ def _layout(ix) -> Layout:
         adc_bits=(12, 14, 16)[int(adc["numADCBits"])], iq_swap=int(adcbuf["SampleSwap"]) == 1,
         channel_interleave=int(adcbuf["ChanInterleave"]) == 0, bytes_per_sample=4 if complex_adc else 2,
         low_power_adc=low is not None and int(low["adcMode"]) == 1,
-        lvds_stream=None if lvds is None else {"header": bool(lvds["enableHeader"]), "data_format": int(lvds["dataFmt"]),
-                                               "software": bool(lvds["enableSW"])})
+        lvds_stream=None if lvds is None else {"header": bool(lvds["enableHeader"]),
+                                               "data_format": int(lvds["dataFmt"]), "software": bool(lvds["enableSW"])})
 
 
 def _tdm(ix, layout) -> Tdm:
@@ -510,8 +515,8 @@ def _tdm(ix, layout) -> Tdm:
 def _profile(ix) -> Profile:
     ids = sorted({ch.profile_id for ch in ix.frame_chirps()})
     if len(ids) != 1:
-        raise ConfigError(f"the frame's chirps use profiles {ids}; derived quantities need one profile",
-                          source=ix.source, command="frameCfg")
+        raise _NoSuchPart(f"the frame's chirps use profiles {ids}; derived quantities need one profile",
+                           source=ix.source, command="frameCfg")
     return ix.profiles[ids[0]][0]
 
 
@@ -543,7 +548,7 @@ def _timing(ix, tdm, p, sweep) -> Timing:
     order = []
     for ch in ix.frame_chirps():
         if len(ch.tx) != 1:
-            raise ConfigError(
+            raise _NoSuchPart(
                 f"chirp {ch.index} transmits on TX mask {ch.tx_mask}; a TDM order needs exactly one TX "
                 "per chirp", source=ix.source, command="chirpCfg", field="txEnable")
         order.append(ch.tx[0])
@@ -595,7 +600,7 @@ def _processing(ix, layout, tdm) -> Processing:
         if family == "xwr14xx":
             return raw * 6.0 / 512.0
         if isinstance(tdm, Refusal):
-            raise tdm.error()
+            raise _NoSuchPart(tdm.message, source=tdm.source, line=tdm.line, command=tdm.command, field=tdm.field)
         return raw * 6.0 / (256.0 * tdm.n_virtual)
 
     pg_c = ix._last_applicable("peakGrouping")
@@ -610,8 +615,9 @@ def _processing(ix, layout, tdm) -> Processing:
         else:
             key = "rangeDimEn" if direction == 0 else "dopplerDimEn"
             grouping = bool(pg_c[key]) if pg_c is not None else False
-        return CfarSettings(direction=("range", "doppler")[direction], average_mode=_AVERAGE_MODES[int(c["averageMode"])],
-                            window_cells=int(c["winLen"]), guard_cells=int(c["guardLen"]),
+        return CfarSettings(direction=("range", "doppler")[direction],
+                            average_mode=_AVERAGE_MODES[int(c["averageMode"])], window_cells=int(c["winLen"]),
+                            guard_cells=int(c["guardLen"]),
                             divide_shift=int(c["noiseDiv"]), cyclic=bool(c["cyclicMode"]),
                             threshold_db=threshold_db(c), threshold_raw=float(c["thresholdScale"]),
                             peak_grouping=grouping, dialect=c.dialect, subframe=c.subframe)
@@ -938,7 +944,7 @@ class _Index:
     def frame_chirps(self):
         """The plain frame's chirps (one loop); an advanced frame refuses."""
         if self.advanced:
-            raise ConfigError(
+            raise _NoSuchPart(
                 "advanced frame config not supported for processing (advFrameCfg with "
                 f"{len(self.subframes)} subframes); use cfg.subframe(k) for one subframe",
                 source=self.source, command="advFrameCfg")
