@@ -11,10 +11,10 @@ typed dataclasses). Nothing reads the commands again after that.
 
 from __future__ import annotations
 
-import os
-import warnings as _warnings
 import difflib
 import operator
+import os
+import warnings as _warnings
 from dataclasses import FrozenInstanceError, fields
 from importlib import resources
 
@@ -45,13 +45,13 @@ from .resolved import (
     MultiObjBeamForming,
     PeakGrouping,
     Profile,
-    Refusal,
-    SubFrame,
-    Layout,
-    Tdm,
-    Sweep,
     PARTS,
+    Layout,
+    Refusal,
     Resolved,
+    SubFrame,
+    Sweep,
+    Tdm,
     resolve,
 )
 
@@ -203,6 +203,8 @@ class RadarConfig:
         refused = self.__dict__.get("_refused")
         if refused is not None and name in refused:
             raise refused[name].error()
+        if name.startswith("__"):  # a protocol probe (copy, numpy, ...): no hint to compute
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         raise AttributeError(_unknown_attribute(type(self).__name__, name))
 
     def __setattr__(self, name, value):

@@ -85,7 +85,8 @@ def test_default_processing_settings():
     assert cfg.processing.peak_grouping.range_enabled and cfg.processing.peak_grouping.doppler_enabled
     assert cfg.processing.multi_obj_beamforming.enabled and cfg.processing.multi_obj_beamforming.threshold == 0.5
     assert cfg.processing.clutter_removal is True and cfg.processing.extended_max_velocity is False
-    assert cfg.processing.calib_dc_range_sig.enabled is False and cfg.processing.calib_dc_range_sig.negative_bin_index == -5
+    dc = cfg.processing.calib_dc_range_sig
+    assert dc.enabled is False and dc.negative_bin_index == -5
     assert cfg.processing.aoa_fov.min_azimuth_deg == -90 and cfg.processing.aoa_fov.max_elevation_deg == 90
     assert cfg.processing.cfar_fov_range_m == (0.25, 6.0)
     assert cfg.processing.cfar_fov_velocity_mps == (-5.15, 5.15)
