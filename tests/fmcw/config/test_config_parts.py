@@ -1,5 +1,6 @@
-"""The profile's typed parts ``cfg.timing``, ``cfg.adc``, ``cfg.processing``: frozen, resolved once, what the chain
-and provenance read."""
+"""The profile's typed parts (``cfg.layout``, ``cfg.tdm``, ``cfg.sweep``, ``cfg.timing``, ``cfg.adc``,
+``cfg.processing``): frozen, built once at construction, what the chain, provenance and simulator read; a bad
+profile fails when it is built, and an unknown name raises AttributeError naming the part that holds it."""
 
 import dataclasses
 
