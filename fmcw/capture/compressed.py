@@ -94,6 +94,8 @@ _FILE_BYTES = 64
 _BLOCK = struct.Struct("<4sIQQIHBBI")
 _BLOCK_BYTES = _BLOCK.size + 4
 _RESYNC_CHUNK = 1 << 20
+#: Blocks decoded ahead of the one read, on one background thread (:meth:`CompressedStream.block`).
+READ_AHEAD_BLOCKS = 2
 
 
 class CompressedBlockError(CaptureError):
@@ -115,6 +117,25 @@ def _decode_plain(src, out):
     for i in range(n):
         z = np.uint16(src[i]) | (np.uint16(src[n + i]) << np.uint16(8))
         out[i] = (z >> one) ^ (np.uint16(0) - (z & one))
+
+
+@njit(cache=True, nogil=True)
+def _decode_plus_mean(src, mean, out):
+    """:func:`_decode_plain` with the mean chirp added (``out += mean`` chirp by chirp) in the same pass.
+
+    Works on one chirp's slices at a time, so the compiler sees unit-stride loops it vectorises.
+    """
+    n = out.size
+    period = mean.size
+    one = np.uint16(1)
+    for lo in range(0, n, period):
+        m = min(period, n - lo)
+        o = out[lo:lo + m]
+        low = src[lo:lo + m]
+        high = src[n + lo:n + lo + m]
+        for j in range(m):
+            z = np.uint16(low[j]) | (np.uint16(high[j]) << np.uint16(8))
+            o[j] = np.uint16((z >> one) ^ (np.uint16(0) - (z & one))) + mean[j]
 
 
 @njit(cache=True, nogil=True)
@@ -171,6 +192,9 @@ def _encode_words(words, mean, lag, out):
 def _decode_words(src, mean, lag, out):
     """Inverse of :func:`_encode_words` into int16 ``out``."""
     u = out.view(np.uint16)
+    if mean.size and not lag:
+        _decode_plus_mean(src, mean.view(np.uint16), u)
+        return
     _decode_plain(src, u)
     if lag:
         _undelta(u, int(lag))
@@ -400,7 +424,7 @@ class CompressedStream:
             raise
         self._cache_k = -1
         self._cache = None
-        self._ahead = None
+        self._ahead = {}
         self._pool = None
         self._lock = threading.Lock()
 
@@ -519,7 +543,7 @@ class CompressedStream:
         """Block ``k`` decoded into a new array (any thread: the file is read under a lock)."""
         if k in self._damage or self._off[k] < 0:
             raise self._error(k, self._damage.get(k, "damaged"))
-        payload = bytearray(int(self._payload[k]))
+        payload = np.empty(int(self._payload[k]), np.uint8)  # not zero-filled: readinto fills it
         with self._lock:
             if self._file is None:
                 raise CaptureError(f"{self.path}: the capture was closed")
@@ -540,29 +564,37 @@ class CompressedStream:
     def block(self, k) -> np.ndarray:
         """Decoded raw bytes of block ``k`` (uint8; the caller may keep and change it).
 
-        Reading a block starts decoding the next one in a background thread
-        while the caller works on this one (zstd and the kernels release the
-        interpreter lock), so a reader that goes in order waits for little
-        decoding.
+        Reading block ``k`` starts decoding blocks ``k + 1 .. k +``
+        :data:`READ_AHEAD_BLOCKS` on a background thread while the caller
+        works on this one (zstd, the decoding kernels and the chain's kernels
+        release the interpreter lock), so a reader that goes in order finds
+        them decoded when a second core is free. Only those blocks are
+        decoded: reading frame ``k`` never decodes the whole file. A damaged
+        block read ahead raises only when it is itself read.
         """
         k = int(k)
         if k == self._cache_k:
             return self._cache
-        fut, self._ahead = self._ahead, None
-        if fut is not None and fut[0] == k:
-            out = fut[1].result()
-        else:
-            if fut is not None:
-                fut[1].cancel()
-            out = self._decode(k)
-        if k + 1 < self.n_blocks and self._file is not None:
-            if self._pool is None:
-                from concurrent.futures import ThreadPoolExecutor
-
-                self._pool = ThreadPoolExecutor(1, thread_name_prefix="fmcwz-decode")
-            self._ahead = (k + 1, self._pool.submit(self._decode, k + 1))
+        fut = self._ahead.pop(k, None)
+        out = fut.result() if fut is not None else self._decode(k)
+        self._read_ahead(k)
         self._cache, self._cache_k = out, k
         return out
+
+    def _read_ahead(self, k) -> None:
+        """Decode blocks ``k + 1 .. k + READ_AHEAD_BLOCKS`` in the background; forget others read ahead."""
+        want = range(k + 1, min(self.n_blocks, k + 1 + READ_AHEAD_BLOCKS))
+        for j in [j for j in self._ahead if j not in want]:
+            self._ahead.pop(j).cancel()
+        if self._file is None or not len(want):
+            return
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="fmcwz-decode")
+        for j in want:
+            if j not in self._ahead:
+                self._ahead[j] = self._pool.submit(self._decode, j)
 
     def read(self, lo: int, hi: int) -> np.ndarray:
         """Bytes ``[lo, hi)`` of the stream (zero beyond the end)."""
@@ -618,12 +650,12 @@ class CompressedStream:
                 "damaged_blocks": [dict(d) for d in self.damaged]}
 
     def close(self):
+        for fut in self._ahead.values():
+            fut.cancel()
+        self._ahead = {}
         if self._pool is not None:
-            if self._ahead is not None:
-                self._ahead[1].cancel()
             self._pool.shutdown(wait=True)
             self._pool = None
-        self._ahead = None
         with self._lock:
             if self._file is not None:
                 self._file.close()

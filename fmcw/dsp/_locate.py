@@ -110,7 +110,7 @@ def _write_points(det, r, d, noise, dr, ks, kd, o_det, o_az, o_el, o_amp, o_h, n
     return n_out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _locate(det, det_lines, flag1, noise1, dre, dim, mask, lp, frame, timestamp_s, out):
     """Detected cells -> points; returns the number of points written to ``out``.
 

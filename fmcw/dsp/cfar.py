@@ -360,7 +360,7 @@ def _window_sums(x, n, w, out, cur, nxt):
             span *= 2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cfar_rows(x, n_rows, n, p, noise, flag):
     """CFAR pass ``p`` (a :class:`CfarKernel`) over every cell of ``n_rows`` contiguous rows of ``n`` cells (flat).
 

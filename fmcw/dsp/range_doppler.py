@@ -106,7 +106,7 @@ def get_window(window, n: int, *, normalize: bool = True) -> np.ndarray:
 # wraparound code, and LLVM vectorises the inner loops (4-7x faster here).
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _iq_to_windowed(a, win2, n_lines, n_samples, n_fft, out):
     """Interleaved I, Q lines -> windowed, zero-padded complex64 lines (float32 pairs).
 
@@ -125,7 +125,7 @@ def _iq_to_windowed(a, win2, n_lines, n_samples, n_fft, out):
             dst[s] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _iq_to_windowed_declutter(a, win2, n_loops, n_per_loop, n_samples, n_fft, mean, out):
     """As :func:`_iq_to_windowed`, minus the mean over loops (static clutter removal).
 
@@ -157,7 +157,7 @@ def _iq_to_windowed_declutter(a, win2, n_loops, n_per_loop, n_samples, n_fft, me
                 dst[s] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _iq_to_windowed_mean(a, win2, n_loops, n_per_loop, n_samples, n_fft, acc, out):
     """:func:`_iq_to_windowed` of ``n_loops * n_per_loop`` lines, plus the windowed loop mean.
 
@@ -195,7 +195,7 @@ def _iq_to_windowed_mean(a, win2, n_loops, n_per_loop, n_samples, n_fft, acc, ou
             dst[s] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _real_to_windowed(a, win, n_lines, n_samples, n_fft, out):
     """Real lines (flat ``n_lines * n_samples``) -> windowed, zero-padded complex64 (float32 pairs)."""
     m_out = 2 * n_fft
@@ -219,7 +219,7 @@ def _log2_coefficients():
 (_L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7, _L8, _L9, _L10, _L11, _L12, _L13, _L14) = _log2_coefficients()
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _fast_half_log2(prod, tmp, out):
     """``out[i] = 0.5 * log2(prod[i])`` for positive normal float64 ``prod``.
 
@@ -276,7 +276,7 @@ def _declutter_row(dre, dim, o, xf, msrc, w, wr, wi):
         pi[b] -= mr * wi + mi * wr
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _doppler_stage(xf, n_loops, n_virtual, n_range, row_len, wd, n_dop, plan, twr, twi,
                    log_form, floor, dre, dim, acc, clutter, wspec_r, wspec_i):
     """Windowed Doppler FFT of a range cube and detection-matrix accumulation.

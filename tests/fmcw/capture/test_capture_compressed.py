@@ -11,7 +11,7 @@ import pytest
 
 from fmcw.capture import FrameLayout, detect_format, open_capture, open_capture_with_profile, write_capture
 from fmcw.capture import compressed as cz
-from fmcw.capture.compressed import CompressedBlockError, CompressedStream, CompressedWriter
+from fmcw.capture.compressed import READ_AHEAD_BLOCKS, CompressedBlockError, CompressedStream, CompressedWriter
 from fmcw.cli import main
 from fmcw.config import RadarConfig
 
@@ -24,7 +24,7 @@ def _frames(cfg, n, seed=0):
     return rng.normal(0, 200, (n,) + lay.shape).astype(np.int16)
 
 
-@pytest.mark.parametrize("period,lag", [(0, 0), (256, 0), (0, 4), (256, 4), (7, 3)])
+@pytest.mark.parametrize("period,lag", [(0, 0), (256, 0), (7, 0), (0, 4), (256, 4), (7, 3)])
 @pytest.mark.parametrize("n_bytes", [0, 1, 2, 3, 4097, 65536])
 def test_block_round_trip_of_any_bytes(period, lag, n_bytes):
     rng = np.random.default_rng(n_bytes + 31 * period + lag)
@@ -80,8 +80,8 @@ def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch
     real = CompressedStream._decode
     monkeypatch.setattr(CompressedStream, "_decode", lambda self, k: calls.append(k) or real(self, k))
     with open_capture(path, cfg, format="compressed") as cap:
-        assert np.array_equal(cap[4], frames[4])
-    assert set(calls) <= {4, 5} and calls[0] == 4  # its block, and the next one read ahead
+        assert np.array_equal(cap[1], frames[1])
+    assert set(calls) <= set(range(1, 2 + READ_AHEAD_BLOCKS)) and calls[0] == 1  # its block, the next ones ahead
     calls.clear()
     with open_capture(path, cfg, format="compressed") as cap:  # in order: each block decoded once
         for k in range(6):
