@@ -9,6 +9,10 @@ payload bits (the 10-byte packet headers and UDP/IP overhead are not
 counted). The target is 700 Mbit/s, the DCA1000's maximum at a 5 µs packet
 delay. ``sent_mbps`` is what the emulator managed to send: when it is below
 ``offered_mbps`` the sender, not the receiver, was the limit of that run.
+``one_core_mbps`` is the rate one core would sustain: bits received per
+second of the receiving process's CPU time (its receive loop and, with
+``--compress``, the compressing thread), which holds on a busy machine where
+the sender is the limit.
 """
 
 from __future__ import annotations
@@ -105,9 +109,11 @@ def _one_run(rate_mbps: float, seconds: float, rcvbuf_bytes: int, sim=None) -> d
                 dca.setup(packet_delay_us=5)
                 dca.start_record()
                 writer = None if sim is None else _compressing_writer(os.path.join(tmp, "adc_data.fmcwz"), sim[1])
+                cpu0 = time.process_time()  # this process: the receive loop and the compressing thread
                 stats = rx.receive(os.path.join(tmp, "adc_data.bin"), max_bytes=n_bytes,
                                    first_packet_timeout_s=10.0, idle_timeout_s=0.5,
                                    duration_s=seconds * 4 + 5, writer=writer)
+                cpu_s = time.process_time() - cpu0
                 dca.stop_record()
         finally:
             stop.set()
@@ -124,6 +130,8 @@ def _one_run(rate_mbps: float, seconds: float, rcvbuf_bytes: int, sim=None) -> d
         "late_packets": int(stats.late_packets),
         "packets": int(stats.packets),
         "rcvbuf_bytes": int(stats.rcvbuf_bytes),
+        "receiver_cpu_s": round(cpu_s, 4),
+        "one_core_mbps": round(stats.bytes_received * 8 / cpu_s / 1e6, 1) if cpu_s > 0 else None,
         "compressed_ratio": (round(writer.raw_bytes / writer.written_bytes, 3)
                              if writer is not None and writer.written_bytes else None),
     }
@@ -162,5 +170,7 @@ def format_result(result: dict) -> str:
     for r in result["runs"]:
         lines.append(f"  offered {r['offered_mbps']:7.1f}  sent {r.get('sent_mbps', 0):7.1f}  "
                      f"received {r['received_mbps']:7.1f} Mbit/s  "
-                     f"lost {r['lost_packets']} packets")
+                     f"lost {r['lost_packets']} packets  "
+                     f"receiver CPU {r['receiver_cpu_s']:.3f} s: one core takes "
+                     + (f"{r['one_core_mbps']:.0f} Mbit/s" if r.get("one_core_mbps") else "?"))
     return "\n".join(lines)

@@ -5,15 +5,17 @@ Run by ``fmcw bench capture --codec [--files CAPTURE...]``. Each capture
 the spot by ``fmcw simulate --scene walk``) is compressed with each candidate
 (zigzag + byte shuffle + zstd, with no prediction, the block's mean chirp of
 each TX, one mean chirp over all TX, the previous sample of the same lane
-slot, or mean chirp and previous sample; zstd levels 1 and 3; zstd alone for
-reference), every block is decoded back and compared, and the chain is run
+slot, or mean chirp and previous sample; zstd levels 1 and 3; both byte
+planes in one zstd frame, or each zstd or raw; zstd alone for reference), every block is decoded back and compared, and the chain is run
 over every frame of the raw and of the compressed capture. Encoding and
 decoding run on one thread and are timed by that thread's CPU clock, so their
 rates are per core and hold on a busy machine; ``process`` reads
 the compressed capture as every reader does, the next block decoded ahead on
-a second thread, and is given in wall time, in CPU time (both threads) and
-in the processing thread's CPU time (what the chain's thread spends when a
-second core takes the decoding).
+a second thread, through ``fmcw process``'s frame loop, and is given in wall
+time, in CPU time (both threads) and in the processing thread's CPU time
+(what the chain's thread spends when a second core takes the decoding), with
+the machine's 1-minute load average before and after (wall time overlaps the
+decoding only where a core is free).
 Times are the best of ``--repeats`` + 2.
 """
 
@@ -26,12 +28,15 @@ from pathlib import Path
 
 __all__ = ["run_codec", "format_codec"]
 
-#: (name, predict, level); the first is the toolkit's default.
-CANDIDATES = (("meanchirp/tx+zz+shuffle+zstd1", "mean-chirp", 1), ("meanchirp/tx+zz+shuffle+zstd3", "mean-chirp", 3),
-              ("zz+shuffle+zstd1", "none", 1), ("zz+shuffle+zstd3", "none", 3),
-              ("meanchirp(all tx)+zz+shuffle+zstd1", "mean-chirp-all-tx", 1),
-              ("prevsample+zz+shuffle+zstd1", "previous-sample", 1),
-              ("meanchirp/tx+prevsample+zz+shuffle+zstd1", "mean-chirp+previous-sample", 1))
+#: (name, predict, level, planes); the first is the toolkit's default. ``planes``: each byte plane zstd or raw
+#: (codec 2); otherwise both planes in one zstd frame (codec 1).
+CANDIDATES = (("meanchirp/tx+zz+shuffle+zstd1/plane", "mean-chirp", 1, True),
+              ("meanchirp/tx+zz+shuffle+zstd1", "mean-chirp", 1, False),
+              ("meanchirp/tx+zz+shuffle+zstd3", "mean-chirp", 3, False),
+              ("zz+shuffle+zstd1", "none", 1, False), ("zz+shuffle+zstd3", "none", 3, False),
+              ("meanchirp(all tx)+zz+shuffle+zstd1", "mean-chirp-all-tx", 1, False),
+              ("prevsample+zz+shuffle+zstd1", "previous-sample", 1, False),
+              ("meanchirp/tx+prevsample+zz+shuffle+zstd1", "mean-chirp+previous-sample", 1, False))
 
 
 def _best(fn, repeats, clock=time.perf_counter):
@@ -51,7 +56,7 @@ def _zstd_alone(raw: bytes, block: int) -> int:
     return sum(len(codec.compress(raw[lo:lo + block], asbytes=True)) + 40 for lo in range(0, len(raw), block)) + 64
 
 
-def _one_codec(cap, raw: bytes, predict: str, level: int, repeats: int) -> dict:
+def _one_codec(cap, raw: bytes, predict: str, level: int, planes: bool, repeats: int) -> dict:
     import io
 
     from fmcw.capture.compressed import CompressedStream, CompressedWriter
@@ -62,7 +67,7 @@ def _one_codec(cap, raw: bytes, predict: str, level: int, repeats: int) -> dict:
 
     def encode():
         buf = io.BytesIO()
-        w = CompressedWriter(buf, fb, level=level, period_words=period, lag_words=lag)
+        w = CompressedWriter(buf, fb, level=level, period_words=period, lag_words=lag, planes=planes)
         w.write(raw)
         w.close()
         encode.data = buf.getvalue()
@@ -81,7 +86,7 @@ def _one_codec(cap, raw: bytes, predict: str, level: int, repeats: int) -> dict:
             same = s.read(0, s.end).tobytes() == raw
         finally:
             s.close()
-    return {"predict": predict, "zstd_level": level, "compressed_bytes": len(encode.data),
+    return {"predict": predict, "zstd_level": level, "planes": planes, "compressed_bytes": len(encode.data),
             "ratio": round(len(raw) / len(encode.data), 4), "lossless": bool(same),
             "encode_mb_per_s": round(len(raw) / enc_s / 1e6, 1), "decode_mb_per_s": round(len(raw) / dec_s / 1e6, 1)}
 
@@ -90,20 +95,19 @@ def _process_per_frame_ms(path, repeats) -> tuple:
     """(wall ms, CPU ms of the whole process (read-ahead thread included), CPU ms of the processing thread)
     per frame of the chain over ``path``."""
     from fmcw.capture import open_capture_with_profile
-    from fmcw.chain import Chain
+    from fmcw.chain import Chain, FrameLoop, process_frames
 
     cap, prof = open_capture_with_profile(path)
     with cap:
         chain = Chain(prof.config)
         n = cap.n_complete_frames
-        chain(cap[0])  # warm-up (kernels compiled, buffers made)
+        FrameLoop(chain).warm_up()  # kernels compiled, buffers made
         cpu, own = [], []
 
-        def walk():
-            chain.reset()
+        def walk():  # fmcw process's frame loop
             c0, t0 = time.process_time(), time.thread_time()
-            for k in range(n):
-                chain(cap[k], frame=k)
+            for _ in process_frames(cap, chain, range(n)):
+                pass
             cpu.append(time.process_time() - c0)
             own.append(time.thread_time() - t0)
 
@@ -146,19 +150,23 @@ def run_codec(args) -> dict:
                 row = {"capture": str(f), "stream_bytes": len(raw), "frame_bytes": cap.layout.frame_bytes,
                        "frames": cap.n_complete_frames,
                        "zstd1_alone_ratio": round(len(raw) / _zstd_alone(raw, cap.layout.frame_bytes), 4),
-                       "codecs": {name: _one_codec(cap, raw, predict, level, repeats)
-                                  for name, predict, level in CANDIDATES}}
+                       "codecs": {name: _one_codec(cap, raw, predict, level, planes, repeats)
+                                  for name, predict, level, planes in CANDIDATES}}
             out = tmp / (f.name + ".fmcwz")
             compress_capture(f, out)
+            load_before = os.getloadavg()[0]
             (raw_ms, raw_cpu, raw_own), (comp_ms, comp_cpu, comp_own) = (_process_per_frame_ms(f, repeats),
                                                                          _process_per_frame_ms(out, repeats))
+            load = (load_before, os.getloadavg()[0])
             row["process_ms_per_frame"] = {"raw": round(raw_ms, 3), "compressed": round(comp_ms, 3),
                                            "ratio": round(comp_ms / raw_ms, 4), "raw_cpu": round(raw_cpu, 3),
                                            "compressed_cpu": round(comp_cpu, 3),
                                            "cpu_ratio": round(comp_cpu / raw_cpu, 4),
                                            "raw_thread_cpu": round(raw_own, 3),
                                            "compressed_thread_cpu": round(comp_own, 3),
-                                           "thread_cpu_ratio": round(comp_own / raw_own, 4)}
+                                           "thread_cpu_ratio": round(comp_own / raw_own, 4),
+                                           "load_average_1min": [round(x, 2) for x in load],
+                                           "cpus": os.cpu_count()}
             results.append(row)
     return {"mode": "codec", "targets": {"ratio": 1.8, "decode_mb_per_s": 1000.0, "process_ratio": 1.10},
             "captures": results}
@@ -177,6 +185,7 @@ def format_codec(result: dict) -> str:
                      f"({(p['ratio'] - 1) * 100:+.1f} %); CPU {p['raw_cpu']:.3f} vs {p['compressed_cpu']:.3f} "
                      f"ms/frame ({(p['cpu_ratio'] - 1) * 100:+.1f} %); processing thread's CPU "
                      f"{p['raw_thread_cpu']:.3f} vs {p['compressed_thread_cpu']:.3f} ms/frame "
-                     f"({(p['thread_cpu_ratio'] - 1) * 100:+.1f} %)")
+                     f"({(p['thread_cpu_ratio'] - 1) * 100:+.1f} %); load average {p['load_average_1min'][0]:.2f} "
+                     f"-> {p['load_average_1min'][1]:.2f} on {p['cpus']} CPUs")
     lines.append("targets: ratio >= 1.8, decode >= 1000 MB/s per core, process within +10 %")
     return "\n".join(lines)

@@ -12,14 +12,18 @@ block, which removes the static scene; optionally also the word ``lag`` words
 earlier), is mapped to ``zigzag(x) = (x << 1) ^ (x >> 15)``
 (small magnitudes become small unsigned numbers), the low bytes of all words
 are put before the high bytes (byte shuffle: the nearly constant high bytes
-become long runs), and the result is compressed with zstd (pyarrow's).
-All arithmetic wraps modulo 2**16, so every step is a bijection on any bytes.
+become long runs), and each of the two byte planes is compressed with zstd
+(pyarrow's), or stored as it is where zstd saves less than
+:data:`RAW_PLANE_SAVING` of it (the near-random low bytes of a noisy capture:
+decoding then skips zstd for half the bytes). Codec 1, still read, put both
+planes in one zstd frame. All arithmetic wraps modulo 2**16, so every step
+is a bijection on any bytes.
 
 File layout (little-endian)::
 
     file header, 64 bytes:
       magic  b"\\x89FMCWZ\\r\\n"   version u16 (1)   header bytes u16 (64)
-      codec u16 (1: zigzag + byte shuffle + zstd)   zstd level i16
+      codec u16 (2: zigzag + byte shuffle + zstd or raw per plane; 1: one zstd frame)   zstd level i16
       frame bytes u64 (of the profile)   frames per block u32
       reserved to 64 bytes
     block, repeated:
@@ -28,7 +32,10 @@ File layout (little-endian)::
         period words u32 (mean-chirp prediction; 0: none)   lag words u16 (previous-sample
         prediction; 0: none)   flags u8 (1: the raw bytes end in an odd byte)   that byte u8
         CRC-32 of the payload u32   CRC-32 of the 36 header bytes before it u32
-      payload: the mean chirp (period int16 words, when period > 0), then one zstd frame
+      payload: the mean chirp (period int16 words, when period > 0), then
+        codec 2: mode of the low plane u8, of the high plane u8 (0: raw, 1: zstd),
+          their stored bytes u32, u32; the low plane, the high plane
+        codec 1: one zstd frame of both planes
 
 Every block but the last holds ``frames per block`` whole frames, so the
 stream position of block ``i`` is known even when blocks before it are
@@ -82,9 +89,17 @@ __all__ = [
 MAGIC = b"\x89FMCWZ\r\n"
 _BLOCK_MAGIC = b"FZB1"
 _VERSION = 1
-_CODEC_ZZ_SHUFFLE_ZSTD = 1
-#: Name of the codec in sidecars and summaries.
-CODEC_NAME = "zigzag+byteshuffle+zstd"
+_CODEC_ONE_FRAME = 1  # both byte planes in one zstd frame (read; written with planes=False)
+_CODEC_PLANES = 2  # each byte plane on its own, zstd or raw (written)
+#: Names of the codecs in sidecars and summaries, by the file header's codec number.
+CODEC_NAMES = {_CODEC_ONE_FRAME: "zigzag+byteshuffle+zstd", _CODEC_PLANES: "zigzag+byteshuffle+zstd-or-raw-per-plane"}
+#: The codec written.
+CODEC_NAME = CODEC_NAMES[_CODEC_PLANES]
+#: A byte plane that zstd shrinks by less than this fraction is stored raw (chosen by measurement, README:
+#: near-random low bytes of a noisy capture gain ~6 % from zstd and take nine tenths of its decoding time).
+RAW_PLANE_SAVING = 0.10
+_PLANE_RAW, _PLANE_ZSTD = 0, 1
+_PLANES = struct.Struct("<BBII")  # mode of the low plane, of the high plane, their stored bytes
 #: zstd level: level 3 gains nothing on radar noise (README) and encodes slower.
 DEFAULT_LEVEL = 1
 #: A block holds whole frames, at least this many bytes where frames are small.
@@ -109,18 +124,17 @@ def is_compressed(head: bytes) -> bool:
 
 # ------------------------------------------------------------------ kernels
 @njit(cache=True, nogil=True)
-def _decode_plain(src, out):
-    """Un-shuffle and un-zigzag uint8 ``src`` (2 x out.size) into uint16 ``out``, in 16-bit arithmetic
-    (a loop the compiler vectorises)."""
-    n = out.size
+def _decode_plain(low, high, out):
+    """Un-shuffle and un-zigzag the uint8 byte planes ``low`` and ``high`` (out.size each) into uint16 ``out``,
+    in 16-bit arithmetic (a loop the compiler vectorises)."""
     one = np.uint16(1)
-    for i in range(n):
-        z = np.uint16(src[i]) | (np.uint16(src[n + i]) << np.uint16(8))
+    for i in range(out.size):
+        z = np.uint16(low[i]) | (np.uint16(high[i]) << np.uint16(8))
         out[i] = (z >> one) ^ (np.uint16(0) - (z & one))
 
 
 @njit(cache=True, nogil=True)
-def _decode_plus_mean(src, mean, out):
+def _decode_plus_mean(low, high, mean, out):
     """:func:`_decode_plain` with the mean chirp added (``out += mean`` chirp by chirp) in the same pass.
 
     Works on one chirp's slices at a time, so the compiler sees unit-stride loops it vectorises.
@@ -131,10 +145,10 @@ def _decode_plus_mean(src, mean, out):
     for lo in range(0, n, period):
         m = min(period, n - lo)
         o = out[lo:lo + m]
-        low = src[lo:lo + m]
-        high = src[n + lo:n + lo + m]
+        a = low[lo:lo + m]
+        b = high[lo:lo + m]
         for j in range(m):
-            z = np.uint16(low[j]) | (np.uint16(high[j]) << np.uint16(8))
+            z = np.uint16(a[j]) | (np.uint16(b[j]) << np.uint16(8))
             o[j] = np.uint16((z >> one) ^ (np.uint16(0) - (z & one))) + mean[j]
 
 
@@ -189,13 +203,13 @@ def _encode_words(words, mean, lag, out):
     _encode_plain(np.ascontiguousarray(x), out)
 
 
-def _decode_words(src, mean, lag, out):
-    """Inverse of :func:`_encode_words` into int16 ``out``."""
+def _decode_words(low, high, mean, lag, out):
+    """Inverse of :func:`_encode_words` (given its two byte planes) into int16 ``out``."""
     u = out.view(np.uint16)
     if mean.size and not lag:
-        _decode_plus_mean(src, mean.view(np.uint16), u)
+        _decode_plus_mean(low, high, mean.view(np.uint16), u)
         return
-    _decode_plain(src, u)
+    _decode_plain(low, high, u)
     if lag:
         _undelta(u, int(lag))
     if mean.size:
@@ -220,7 +234,16 @@ def _zstd(level):
     return pa.Codec("zstd", compression_level=int(level))
 
 
-def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec=None) -> tuple:
+def _plane_zstd_or_raw(plane, codec) -> tuple:
+    """``(mode, data)`` of one byte plane: zstd (mode 1), or the plane itself (mode 0) where zstd saves less
+    than :data:`RAW_PLANE_SAVING` of it (near-random low bytes: a raw plane decodes as a view, no zstd)."""
+    z = codec.compress(plane, asbytes=True)
+    if len(z) <= (1.0 - RAW_PLANE_SAVING) * plane.size:
+        return _PLANE_ZSTD, z
+    return _PLANE_RAW, plane.tobytes()
+
+
+def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec=None, planes=True) -> tuple:
     """Compress one block of raw ADC bytes.
 
     Parameters
@@ -233,6 +256,9 @@ def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec
         Mean-chirp prediction over chirps of this many int16 words (0: none).
     lag_words : int
         Previous-sample prediction from the word this far back (0: none).
+    planes : bool
+        Codec 2 (default): each byte plane on its own, zstd or raw; False:
+        codec 1, both planes in one zstd frame.
 
     Returns
     -------
@@ -245,22 +271,45 @@ def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec
     shuffled = np.empty(2 * n_words, np.uint8)
     _encode_words(words, mean, int(lag_words), shuffled)
     codec = _zstd(level) if codec is None else codec
-    payload = mean.astype("<i2").tobytes() + codec.compress(shuffled, asbytes=True)
+    if planes:
+        (m_lo, lo), (m_hi, hi) = (_plane_zstd_or_raw(shuffled[:n_words], codec),
+                                  _plane_zstd_or_raw(shuffled[n_words:], codec))
+        body = _PLANES.pack(m_lo, m_hi, len(lo), len(hi)) + lo + hi
+    else:
+        body = codec.compress(shuffled, asbytes=True)
+    payload = mean.astype("<i2").tobytes() + body
     odd = buf.size % 2
     return payload, odd, int(buf[-1]) if odd else 0
 
 
+def _decoded_plane(mode, data, n, codec, which):
+    import pyarrow as pa
+
+    if mode == _PLANE_RAW:
+        if len(data) != n:
+            raise ValueError(f"raw {which} byte plane of {len(data)} bytes, not {n}")
+        return np.frombuffer(data, np.uint8)
+    if mode != _PLANE_ZSTD:
+        raise ValueError(f"{which} byte plane stored in unknown mode {mode}")
+    try:
+        got = codec.decompress(data, decompressed_size=n, asbytes=False)
+    except (pa.ArrowException, OSError) as exc:
+        raise ValueError(f"zstd: {exc}") from None
+    if got.size != n:
+        raise ValueError(f"zstd gave {got.size} bytes of the {which} byte plane, not {n}")
+    return np.frombuffer(got, np.uint8)
+
+
 def decode_block(payload, raw_bytes, *, period_words=0, lag_words=0, flags=0, tail_byte=0, out=None,
-                 codec=None) -> np.ndarray:
-    """Decode a block written by :func:`encode_block` into uint8 ``out`` (``raw_bytes`` long).
+                 codec=None, planes=True) -> np.ndarray:
+    """Decode a block written by :func:`encode_block` (``planes`` as written) into uint8 ``out``
+    (``raw_bytes`` long).
 
     Raises
     ------
     ValueError
         The payload does not decode to ``raw_bytes`` bytes.
     """
-    import pyarrow as pa
-
     out = np.empty(raw_bytes, np.uint8) if out is None else out
     n_words = raw_bytes // 2
     mb = 2 * int(period_words)
@@ -268,13 +317,21 @@ def decode_block(payload, raw_bytes, *, period_words=0, lag_words=0, flags=0, ta
         raise ValueError(f"payload of {len(payload)} bytes is shorter than its mean chirp ({mb} bytes)")
     mean = np.frombuffer(payload, "<i2", count=int(period_words)) if period_words else np.zeros(0, np.int16)
     codec = _zstd(DEFAULT_LEVEL) if codec is None else codec
-    try:
-        shuffled = codec.decompress(memoryview(payload)[mb:], decompressed_size=2 * n_words, asbytes=False)
-    except (pa.ArrowException, OSError) as exc:
-        raise ValueError(f"zstd: {exc}") from None
-    if shuffled.size != 2 * n_words:
-        raise ValueError(f"zstd gave {shuffled.size} bytes, not {2 * n_words}")
-    _decode_words(np.frombuffer(shuffled, np.uint8), mean, int(lag_words), out[:2 * n_words].view("<i2"))
+    body = memoryview(payload)[mb:]
+    if planes:
+        if len(body) < _PLANES.size:
+            raise ValueError(f"payload of {len(payload)} bytes ends before its byte-plane table")
+        m_lo, m_hi, n_lo, n_hi = _PLANES.unpack_from(body)
+        if _PLANES.size + n_lo + n_hi != len(body):
+            raise ValueError(f"byte planes of {n_lo} + {n_hi} bytes do not fill the {len(body) - _PLANES.size} "
+                             "bytes after the table")
+        a = _PLANES.size
+        low = _decoded_plane(m_lo, body[a:a + n_lo], n_words, codec, "low")
+        high = _decoded_plane(m_hi, body[a + n_lo:], n_words, codec, "high")
+    else:
+        shuffled = _decoded_plane(_PLANE_ZSTD, body, 2 * n_words, codec, "shuffled")
+        low, high = shuffled[:n_words], shuffled[n_words:]
+    _decode_words(low, high, mean, int(lag_words), out[:2 * n_words].view("<i2"))
     if flags & 1:
         out[-1] = tail_byte
     return out
@@ -290,13 +347,14 @@ class CompressedWriter:
         Output (a file object is written to and not closed).
     frame_bytes : int
         Bytes of one frame of the capture's profile.
-    level, period_words, lag_words
+    level, period_words, lag_words, planes
         See :func:`encode_block`.
     block_frames : int, optional
         Frames per block (default: one, or enough for :data:`MIN_BLOCK_BYTES`).
     """
 
-    def __init__(self, path, frame_bytes, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, block_frames=None):
+    def __init__(self, path, frame_bytes, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, block_frames=None,
+                 planes=True):
         frame_bytes = int(frame_bytes)
         if frame_bytes <= 0:
             raise ParameterError(f"frame_bytes = {frame_bytes} must be > 0")
@@ -312,6 +370,7 @@ class CompressedWriter:
         self.level = int(level)
         self.period_words = int(period_words)
         self.lag_words = int(lag_words)
+        self.planes = bool(planes)
         self._codec = _zstd(self.level)
         self._own = not hasattr(path, "write")
         self._f = open(path, "wb") if self._own else path
@@ -319,7 +378,8 @@ class CompressedWriter:
         self.n_blocks = 0
         self.raw_bytes = 0
         self.written_bytes = _FILE_BYTES
-        self._f.write(_FILE.pack(MAGIC, _VERSION, _FILE_BYTES, _CODEC_ZZ_SHUFFLE_ZSTD, self.level, frame_bytes,
+        self._f.write(_FILE.pack(MAGIC, _VERSION, _FILE_BYTES, _CODEC_PLANES if self.planes else _CODEC_ONE_FRAME,
+                                 self.level, frame_bytes,
                                  self.block_frames).ljust(_FILE_BYTES, b"\0"))
 
     def write(self, data) -> None:
@@ -342,7 +402,7 @@ class CompressedWriter:
 
     def _block(self, raw) -> None:
         payload, flags, tail = encode_block(raw, level=self.level, period_words=self.period_words,
-                                            lag_words=self.lag_words, codec=self._codec)
+                                            lag_words=self.lag_words, codec=self._codec, planes=self.planes)
         head = _BLOCK.pack(_BLOCK_MAGIC, self.n_blocks, len(raw), len(payload), self.period_words, self.lag_words,
                            flags, tail, zlib.crc32(payload))
         self._f.write(head + struct.pack("<I", zlib.crc32(head)))
@@ -407,14 +467,15 @@ class CompressedStream:
                 raise CaptureError(f"{self.path}: not a compressed capture (no {MAGIC!r} header of "
                                    f"{_FILE_BYTES} bytes)")
             _, version, hbytes, codec, level, fb, bf = _FILE.unpack_from(head)
-            if version != _VERSION or hbytes != _FILE_BYTES or codec != _CODEC_ZZ_SHUFFLE_ZSTD:
+            if version != _VERSION or hbytes != _FILE_BYTES or codec not in CODEC_NAMES:
                 raise CaptureError(f"{self.path}: compressed capture version {version}, codec {codec}: this toolkit "
-                                   f"reads version {_VERSION}, codec {_CODEC_ZZ_SHUFFLE_ZSTD}")
+                                   f"reads version {_VERSION}, codecs {sorted(CODEC_NAMES)}")
             if fb <= 0 or bf <= 0:
                 raise CaptureError(f"{self.path}: header gives {fb} bytes per frame and {bf} frames per block")
             check_limit("max_frame_bytes", fb * bf, limits=limits,
                         what=f"{self.path}: one compressed block of {bf} frame(s) of {fb} bytes")
             self.level = level
+            self.codec = int(codec)
             self.frame_bytes = int(fb)
             self.block_frames = int(bf)
             self.block_bytes = self.frame_bytes * self.block_frames
@@ -556,7 +617,8 @@ class CompressedStream:
         raw = int(self._raw[k])
         try:
             out = decode_block(payload, raw, period_words=int(self._period[k]), lag_words=int(self._lag[k]),
-                               flags=int(self._flags[k]), tail_byte=int(self._tail[k]), codec=_zstd(DEFAULT_LEVEL))
+                               flags=int(self._flags[k]), tail_byte=int(self._tail[k]), codec=_zstd(DEFAULT_LEVEL),
+                               planes=self.codec == _CODEC_PLANES)
         except ValueError as exc:
             raise self._error(k, f"corrupt ({exc})") from None
         return out
@@ -644,7 +706,7 @@ class CompressedStream:
 
     def summary(self) -> dict:
         """What ``fmcw capture info`` adds for a compressed capture."""
-        return {"codec": CODEC_NAME, "zstd_level": int(self.level), "blocks": int(self.n_blocks),
+        return {"codec": CODEC_NAMES[self.codec], "zstd_level": int(self.level), "blocks": int(self.n_blocks),
                 "frames_per_block": self.block_frames, "compressed_bytes": int(self.compressed_bytes),
                 "ratio": round(self.end / self.compressed_bytes, 4) if self.compressed_bytes else None,
                 "damaged_blocks": [dict(d) for d in self.damaged]}

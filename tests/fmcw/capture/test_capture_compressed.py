@@ -24,16 +24,55 @@ def _frames(cfg, n, seed=0):
     return rng.normal(0, 200, (n,) + lay.shape).astype(np.int16)
 
 
+@pytest.mark.parametrize("planes", [True, False])
 @pytest.mark.parametrize("period,lag", [(0, 0), (256, 0), (7, 0), (0, 4), (256, 4), (7, 3)])
 @pytest.mark.parametrize("n_bytes", [0, 1, 2, 3, 4097, 65536])
-def test_block_round_trip_of_any_bytes(period, lag, n_bytes):
+def test_block_round_trip_of_any_bytes(period, lag, n_bytes, planes):
     rng = np.random.default_rng(n_bytes + 31 * period + lag)
     raw = rng.integers(0, 256, n_bytes, dtype=np.uint8)
     if n_bytes >= 8:  # the extremes of int16, where zigzag and prediction wrap
         raw[:8] = np.array([0x00, 0x80, 0xFF, 0x7F, 0xFF, 0xFF, 0x00, 0x00], np.uint8)
-    payload, flags, tail = cz.encode_block(raw.tobytes(), period_words=period, lag_words=lag)
-    back = cz.decode_block(payload, n_bytes, period_words=period, lag_words=lag, flags=flags, tail_byte=tail)
+    payload, flags, tail = cz.encode_block(raw.tobytes(), period_words=period, lag_words=lag, planes=planes)
+    back = cz.decode_block(payload, n_bytes, period_words=period, lag_words=lag, flags=flags, tail_byte=tail,
+                           planes=planes)
     assert back.tobytes() == raw.tobytes()
+
+
+@pytest.mark.parametrize("sigma,modes", [(3.0, (1, 1)), (3000.0, (0, 1))])
+def test_a_byte_plane_zstd_barely_shrinks_is_stored_raw(sigma, modes):
+    """Gaussian noise of sigma: the low bytes of zigzag words hold ~log2(sigma) + 2 bits, so at sigma 3000 they are
+    near-random (zstd would save < 10 %: raw) and at sigma 3 they compress; high bytes compress in both."""
+    words = np.random.default_rng(1).normal(0, sigma, 1 << 15).astype(np.int16)
+    payload, _, _ = cz.encode_block(words.tobytes())
+    m_lo, m_hi, n_lo, n_hi = cz._PLANES.unpack_from(payload)
+    assert (m_lo, m_hi) == modes
+    assert (n_lo == words.size) == (m_lo == 0) and n_hi < words.size
+    assert np.array_equal(cz.decode_block(payload, words.nbytes).view(np.int16), words)
+
+
+def test_a_plane_table_that_does_not_fit_its_payload_is_refused():
+    payload, _, _ = cz.encode_block(np.arange(4096, dtype=np.int16).tobytes())
+    m_lo, m_hi, n_lo, n_hi = cz._PLANES.unpack_from(payload)
+    forged = cz._PLANES.pack(m_lo, m_hi, n_lo + 1, n_hi) + payload[cz._PLANES.size:]
+    with pytest.raises(ValueError, match="do not fill"):
+        cz.decode_block(forged, 8192)
+    unknown = cz._PLANES.pack(7, m_hi, n_lo, n_hi) + payload[cz._PLANES.size:]
+    with pytest.raises(ValueError, match="unknown mode 7"):
+        cz.decode_block(unknown, 8192)
+
+
+def test_codec_1_files_still_read(tmp_path, small_cfg):
+    """Captures written before the per-plane codec (both planes in one zstd frame) read and say so."""
+    _, cfg = small_cfg
+    frames = _frames(cfg, 3)
+    path = tmp_path / "old.fmcwz"
+    with CompressedWriter(path, cfg.frame_bytes, planes=False) as w:
+        w.write(b"".join(FrameLayout.from_config(cfg).to_bytes(f) for f in frames))
+    with open_capture(path, cfg, format="compressed") as cap:
+        assert np.array_equal(cap[0:3], frames)
+    s = CompressedStream(path)
+    assert (s.codec, s.summary()["codec"]) == (1, "zigzag+byteshuffle+zstd")
+    s.close()
 
 
 def test_zigzag_and_shuffle_put_small_values_in_low_bytes():
@@ -222,6 +261,11 @@ def test_real_capture_ratio_frames_and_round_trip(data_file, tmp_path, capsys):
     back = tmp_path / "back.bin"
     assert main(["capture", "compress", str(out), "--decompress", "-o", str(back), "--quiet"]) == 0
     assert back.read_bytes() == src.read_bytes()
+    for cap_path, npz in ((src, tmp_path / "a.npz"), (out, tmp_path / "b.npz")):  # the chain, frames read ahead
+        assert main(["process", str(cap_path), "-o", str(npz), "--quiet"]) == 0
+    a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
+    keys = [k for k in a.files if k != "provenance"]
+    assert keys and all(np.array_equal(a[k], b[k]) for k in keys) and sum(a[k].size for k in keys) > 0
 
 
 def test_simulated_person_compresses_1_8x_and_processes_the_same(tmp_path):

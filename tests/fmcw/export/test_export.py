@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import datetime
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -134,6 +139,42 @@ def test_rerun_recording_of_a_capture_and_skeletons(sim, tmp_path):
     assert rows["/world/adc_data.bin/points"] == 5
     assert rows["/adc_data.bin/range_doppler"] == 5
     assert rows["/world/skeleton/joints"] == rows["/world/skeleton/bones"] == 5
+
+
+def _rerun_cli():
+    """The ``rerun`` command that rerun-sdk installs (beside this interpreter, or on PATH), or None."""
+    here = Path(sys.executable).with_name("rerun")
+    return str(here) if here.is_file() else shutil.which("rerun")
+
+
+def _rerun(*args):
+    return subprocess.run([_rerun_cli(), "rrd", *map(str, args)], capture_output=True, text=True, timeout=120)
+
+
+def test_rerun_recording_loads_with_the_viewers_own_loader(sim, tmp_path):
+    """``rerun rrd verify`` decodes every message as the viewer loads it; ``rerun rrd print`` lists its chunks."""
+    pytest.importorskip("rerun", reason="the rerun extra (rerun-sdk) is not installed")
+    if _rerun_cli() is None:
+        pytest.skip("rerun-sdk's rerun command is neither beside this interpreter nor on PATH")
+    out = tmp_path / "walk.rrd"
+    assert main(["export", str(sim["sim"] / "R-1" / "adc_data.bin"), str(sim["sim"] / "skeleton.npz"),
+                 "--format", "rerun", "-o", str(out), "--quiet"]) == 0
+    verified = _rerun("verify", out)
+    assert verified.returncode == 0, verified.stderr
+    printed = _rerun("print", out)
+    assert printed.returncode == 0, printed.stderr
+    rows, columns = {}, {}
+    for n, entity, cols in re.findall(r"with (\d+) rows .*? - (/\S*) - data columns: \[(.*)\]", printed.stdout):
+        rows[entity] = rows.get(entity, 0) + int(n)
+        columns.setdefault(entity, set()).update(cols.split())
+    assert rows["/world/adc_data.bin/points"] == rows["/adc_data.bin/range_doppler"] == 5
+    assert rows["/world/skeleton/joints"] == rows["/world/skeleton/bones"] == 5
+    assert {"Points3D:positions", "Points3D:colors"} <= columns["/world/adc_data.bin/points"]
+    assert "Image:buffer" in columns["/adc_data.bin/range_doppler"]
+    assert "LineStrips3D:strips" in columns["/world/skeleton/bones"]
+    cut = tmp_path / "cut.rrd"  # the same loader refuses a recording cut short
+    cut.write_bytes(out.read_bytes()[: out.stat().st_size // 2])
+    assert _rerun("verify", cut).returncode != 0
 
 
 @pytest.mark.parametrize("case", ["empty", "disjoint", "prefixes", "tracks", "not-npz"])
