@@ -486,6 +486,7 @@ class CompressedStream:
         self._cache_k = -1
         self._cache = None
         self._ahead = {}
+        self._last_k = None
         self._pool = None
         self._lock = threading.Lock()
 
@@ -626,26 +627,31 @@ class CompressedStream:
     def block(self, k) -> np.ndarray:
         """Decoded raw bytes of block ``k`` (uint8; the caller may keep and change it).
 
-        Reading block ``k`` starts decoding blocks ``k + 1 .. k +``
+        The first block read, and every block read right after the one
+        before it, starts decoding blocks ``k + 1 .. k +``
         :data:`READ_AHEAD_BLOCKS` on a background thread while the caller
         works on this one (zstd, the decoding kernels and the chain's kernels
         release the interpreter lock), so a reader that goes in order finds
-        them decoded when a second core is free. Only those blocks are
-        decoded: reading frame ``k`` never decodes the whole file. A damaged
-        block read ahead raises only when it is itself read.
+        them decoded when a second core is free; a reader that jumps (every
+        fifth frame) has nothing decoded it will not read. Only those blocks
+        are decoded: reading frame ``k`` never decodes the whole file. A
+        damaged block read ahead raises only when it is itself read.
         """
         k = int(k)
         if k == self._cache_k:
             return self._cache
         fut = self._ahead.pop(k, None)
         out = fut.result() if fut is not None else self._decode(k)
-        self._read_ahead(k)
+        in_order = self._last_k is None or k == self._last_k + 1
+        self._read_ahead(k if in_order else None)
+        self._last_k = k
         self._cache, self._cache_k = out, k
         return out
 
     def _read_ahead(self, k) -> None:
-        """Decode blocks ``k + 1 .. k + READ_AHEAD_BLOCKS`` in the background; forget others read ahead."""
-        want = range(k + 1, min(self.n_blocks, k + 1 + READ_AHEAD_BLOCKS))
+        """Decode blocks ``k + 1 .. k + READ_AHEAD_BLOCKS`` in the background (none for ``k`` None); forget
+        others read ahead."""
+        want = range(0) if k is None else range(k + 1, min(self.n_blocks, k + 1 + READ_AHEAD_BLOCKS))
         for j in [j for j in self._ahead if j not in want]:
             self._ahead.pop(j).cancel()
         if self._file is None or not len(want):

@@ -126,6 +126,11 @@ def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch
         for k in range(6):
             assert np.array_equal(cap[k], frames[k])
     assert sorted(calls) == list(range(6))
+    calls.clear()
+    with open_capture(path, cfg, format="compressed") as cap:  # every other frame: nothing decoded in vain
+        for k in (1, 3, 5):
+            assert np.array_equal(cap[k], frames[k])
+    assert set(calls) <= {1, 2, 3, 5} and {1, 3, 5} <= set(calls)  # only the first read is read ahead of
 
 
 def _block_offsets(path):
