@@ -99,6 +99,9 @@ CODEC_NAME = CODEC_NAMES[_CODEC_PLANES]
 #: near-random low bytes of a noisy capture gain ~6 % from zstd and take nine tenths of its decoding time).
 RAW_PLANE_SAVING = 0.10
 _PLANE_RAW, _PLANE_ZSTD = 0, 1
+#: Lowest zstd level of the high byte plane: mostly zeros, whose level-1 frame of many short repeats decodes at
+#: half the speed of level 3's (README); encoding it stays a small part of a block's.
+HIGH_PLANE_LEVEL = 3
 _PLANES = struct.Struct("<BBII")  # mode of the low plane, of the high plane, their stored bytes
 #: zstd level: level 3 gains nothing on radar noise (README) and encodes slower.
 DEFAULT_LEVEL = 1
@@ -243,7 +246,8 @@ def _plane_zstd_or_raw(plane, codec) -> tuple:
     return _PLANE_RAW, plane.tobytes()
 
 
-def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec=None, planes=True) -> tuple:
+def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec=None, planes=True,
+                 high_codec=None) -> tuple:
     """Compress one block of raw ADC bytes.
 
     Parameters
@@ -257,8 +261,11 @@ def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec
     lag_words : int
         Previous-sample prediction from the word this far back (0: none).
     planes : bool
-        Codec 2 (default): each byte plane on its own, zstd or raw; False:
-        codec 1, both planes in one zstd frame.
+        Codec 2 (default): each byte plane on its own, zstd or raw (the high
+        plane at zstd level ``max(level, HIGH_PLANE_LEVEL)``); False: codec 1,
+        both planes in one zstd frame.
+    codec, high_codec : pyarrow.Codec, optional
+        zstd of ``level`` and of the high plane's level, made once by a writer.
 
     Returns
     -------
@@ -272,8 +279,9 @@ def encode_block(raw, *, level=DEFAULT_LEVEL, period_words=0, lag_words=0, codec
     _encode_words(words, mean, int(lag_words), shuffled)
     codec = _zstd(level) if codec is None else codec
     if planes:
+        high_codec = _zstd(max(int(level), HIGH_PLANE_LEVEL)) if high_codec is None else high_codec
         (m_lo, lo), (m_hi, hi) = (_plane_zstd_or_raw(shuffled[:n_words], codec),
-                                  _plane_zstd_or_raw(shuffled[n_words:], codec))
+                                  _plane_zstd_or_raw(shuffled[n_words:], high_codec))
         body = _PLANES.pack(m_lo, m_hi, len(lo), len(hi)) + lo + hi
     else:
         body = codec.compress(shuffled, asbytes=True)
@@ -372,6 +380,7 @@ class CompressedWriter:
         self.lag_words = int(lag_words)
         self.planes = bool(planes)
         self._codec = _zstd(self.level)
+        self._high_codec = _zstd(max(self.level, HIGH_PLANE_LEVEL))
         self._own = not hasattr(path, "write")
         self._f = open(path, "wb") if self._own else path
         self._pending = bytearray()
@@ -402,7 +411,8 @@ class CompressedWriter:
 
     def _block(self, raw) -> None:
         payload, flags, tail = encode_block(raw, level=self.level, period_words=self.period_words,
-                                            lag_words=self.lag_words, codec=self._codec, planes=self.planes)
+                                            lag_words=self.lag_words, codec=self._codec, planes=self.planes,
+                                            high_codec=self._high_codec)
         head = _BLOCK.pack(_BLOCK_MAGIC, self.n_blocks, len(raw), len(payload), self.period_words, self.lag_words,
                            flags, tail, zlib.crc32(payload))
         self._f.write(head + struct.pack("<I", zlib.crc32(head)))
