@@ -638,7 +638,7 @@ class CompressedStream:
         """Decoded raw bytes of block ``k`` (uint8; the caller may keep and change it).
 
         The first block read, and every block read right after the one
-        before it, starts decoding blocks ``k + 1 .. k +``
+        before it (or again), starts decoding blocks ``k + 1 .. k +``
         :data:`READ_AHEAD_BLOCKS` on a background thread while the caller
         works on this one (zstd, the decoding kernels and the chain's kernels
         release the interpreter lock), so a reader that goes in order finds
@@ -652,7 +652,7 @@ class CompressedStream:
             return self._cache
         fut = self._ahead.pop(k, None)
         out = fut.result() if fut is not None else self._decode(k)
-        in_order = self._last_k is None or k == self._last_k + 1
+        in_order = self._last_k is None or 0 <= k - self._last_k <= 1  # the next block, or this one again
         self._read_ahead(k if in_order else None)
         self._last_k = k
         self._cache, self._cache_k = out, k
