@@ -133,6 +133,36 @@ def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch
     assert set(calls) <= {1, 2, 3, 5} and {1, 3, 5} <= set(calls)  # only the first read is read ahead of
 
 
+def test_blocks_read_in_order_are_decoded_on_the_read_ahead_thread(tmp_path, small_cfg, monkeypatch):
+    import threading
+
+    _, cfg = small_cfg
+    frames = _frames(cfg, 6)
+    path = tmp_path / "c.fmcwz"
+    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
+        for f in frames:
+            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    where = {}
+    real = CompressedStream._decode
+    monkeypatch.setattr(CompressedStream, "_decode",
+                        lambda self, k: where.setdefault(k, threading.current_thread().name) and real(self, k))
+    with open_capture(path, cfg, format="compressed") as cap:
+        for k in range(6):
+            assert np.array_equal(cap[k], frames[k])
+    assert where[0] == threading.current_thread().name  # nothing to read ahead of the first
+    assert all(where[k].startswith("fmcwz-decode") for k in range(1, 6)), where
+
+
+def test_the_chains_per_frame_kernels_release_the_interpreter_lock():
+    """So that the read-ahead thread's Python steps between zstd and its kernels need not wait for a frame."""
+    from fmcw.dsp import _locate, cfar, range_doppler
+
+    kernels = [range_doppler._iq_to_windowed, range_doppler._iq_to_windowed_declutter,
+               range_doppler._iq_to_windowed_mean, range_doppler._real_to_windowed, range_doppler._fast_half_log2,
+               range_doppler._doppler_stage, cfar._cfar_rows, _locate._locate, cz._decode_plain, cz._decode_plus_mean]
+    assert [k.__name__ for k in kernels if not k.targetoptions.get("nogil")] == []
+
+
 def _block_offsets(path):
     """File offsets of the block headers (walking the payload sizes)."""
     data = path.read_bytes()
