@@ -85,7 +85,7 @@ def register(sub) -> None:
 
     p = csub.add_parser("compress", help="lossless compressed capture (and back with --decompress)",
                         description="Write CAPTURE as a lossless compressed capture OUT (mean-chirp prediction + "
-                                    "zigzag + byte shuffle + zstd, frames decodable one at a time) with OUT.cfg and OUT.json; with "
+                                    "zigzag + byte shuffle + zstd per byte plane, raw where zstd saves < 10 %, frames decodable one at a time) with OUT.cfg and OUT.json; with "
                                     "--decompress write the original raw bytes back, checked against the "
                                     "sidecar's SHA-256.")
     p.add_argument("file", metavar="CAPTURE", help="raw capture (Studio or DCA1000 CLI; any part of a split one)")
@@ -93,7 +93,8 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output capture file")
     p.add_argument("--decompress", action="store_true", help="CAPTURE is compressed: restore its raw bytes")
     p.add_argument("--level", type=int, default=DEFAULT_LEVEL,
-                   help=f"zstd level, 1 to 22 (default {DEFAULT_LEVEL}: higher levels gain under 1 %% on radar data)")
+                   help=f"zstd level, 1 to 22 (default {DEFAULT_LEVEL}: higher levels gain under 1 %% on radar data; "
+                        "the high bytes take at least level 3)")
     p.add_argument("--predict", choices=PREDICTIONS, default=DEFAULT_PREDICTION,
                    help=f"prediction subtracted before zigzag (default {DEFAULT_PREDICTION}: each TX's mean chirp "
                         "over the frame, chosen by the README's measurements)")
