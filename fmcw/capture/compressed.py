@@ -497,6 +497,7 @@ class CompressedStream:
         self._cache = None
         self._ahead = {}
         self._last_k = None
+        self._jumped = False
         self._pool = None
         self._lock = threading.Lock()
 
@@ -637,24 +638,25 @@ class CompressedStream:
     def block(self, k) -> np.ndarray:
         """Decoded raw bytes of block ``k`` (uint8; the caller may keep and change it).
 
-        The first block read, and every block read right after the one
-        before it (or again), starts decoding blocks ``k + 1 .. k +``
+        Reading block ``k`` starts decoding blocks ``k + 1 .. k +``
         :data:`READ_AHEAD_BLOCKS` on a background thread while the caller
         works on this one (zstd, the decoding kernels and the chain's kernels
         release the interpreter lock), so a reader that goes in order finds
-        them decoded when a second core is free; a reader that jumps (every
-        fifth frame) has nothing decoded it will not read. Only those blocks
-        are decoded: reading frame ``k`` never decodes the whole file. A
-        damaged block read ahead raises only when it is itself read.
+        them decoded when a second core is free; after one jump (a seek, a
+        second pass from the start) it reads ahead again at once, but a reader
+        that keeps jumping (every fifth frame) gets nothing read ahead after
+        its second jump. Only those blocks are decoded: reading frame ``k``
+        never decodes the whole file. A damaged block read ahead raises only
+        when it is itself read.
         """
         k = int(k)
         if k == self._cache_k:
             return self._cache
         fut = self._ahead.pop(k, None)
         out = fut.result() if fut is not None else self._decode(k)
-        in_order = self._last_k is None or 0 <= k - self._last_k <= 1  # the next block, or this one again
-        self._read_ahead(k if in_order else None)
-        self._last_k = k
+        jump = self._last_k is not None and not 0 <= k - self._last_k <= 1  # not the next block nor this one
+        self._read_ahead(None if jump and self._jumped else k)
+        self._last_k, self._jumped = k, jump
         self._cache, self._cache_k = out, k
         return out
 

@@ -126,11 +126,31 @@ def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch
         for k in range(6):
             assert np.array_equal(cap[k], frames[k])
     assert sorted(calls) == list(range(6))
-    calls.clear()
-    with open_capture(path, cfg, format="compressed") as cap:  # every other frame: nothing decoded in vain
-        for k in (1, 3, 5):
+    import threading
+
+    threads = {}
+    monkeypatch.setattr(CompressedStream, "_decode",
+                        lambda self, k: threads.setdefault(k, threading.current_thread().name) and real(self, k))
+    with open_capture(path, cfg, format="compressed") as cap:  # a second pass: read ahead again at once
+        for k in (4, 5, 0, 1):
             assert np.array_equal(cap[k], frames[k])
-    assert set(calls) <= {1, 2, 3, 5} and {1, 3, 5} <= set(calls)  # only the first read is read ahead of
+    assert threads[0] == threading.current_thread().name and threads[1].startswith("fmcwz-decode"), threads
+
+
+def test_a_reader_that_keeps_jumping_gets_nothing_read_ahead(tmp_path, small_cfg, monkeypatch):
+    _, cfg = small_cfg
+    frames = _frames(cfg, 16)
+    path = tmp_path / "c.fmcwz"
+    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
+        for f in frames:
+            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    calls = []
+    real = CompressedStream._decode
+    monkeypatch.setattr(CompressedStream, "_decode", lambda self, k: calls.append(k) or real(self, k))
+    with open_capture(path, cfg, format="compressed") as cap:  # every fourth frame
+        for k in (0, 4, 8, 12):
+            assert np.array_equal(cap[k], frames[k])
+    assert {0, 4, 8, 12} <= set(calls) <= {0, 1, 2, 4, 5, 6, 8, 12}  # none after the second jump
 
 
 def test_blocks_read_in_order_are_decoded_on_the_read_ahead_thread(tmp_path, small_cfg, monkeypatch):
