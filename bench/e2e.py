@@ -2,8 +2,11 @@
 
 What one frame costs, timed per stage: the chain of R-1 (``chain_r1``) and
 of R-2 (``chain_r2``), the association of the two frames by timestamp
-(:class:`live.associate.Associator`), the encoding into the two mm-Pose
-images (``encode``) and the network at batch 1 (``model``). Frames: a
+(:class:`live.associate.Associator`), the encoding of the two clouds
+(``encode``: the two mm-Pose images, or the point-set features of a
+``--model`` trained with ``fmcw pose train --model points``; the model's
+``encode_frame``, as ``fmcw live`` runs it) and the network at batch 1
+(``model``). Frames: a
 simulated person seen by the paper's two radars (default the packaged
 mm-Pose AWR1642 profile), computed once and cycled.
 
@@ -20,13 +23,15 @@ threaded) and adds their rates.
 The measurement runs in a child process with one thread for numba, BLAS and
 OpenMP (torch at one thread), unless ``--in-process``.
 
-The causal temporal model (``fmcw pose train --model temporal``) is timed
+The causal temporal model (``fmcw pose train --model temporal``, or a
+point-set model of more than one frame) is timed
 the same way, on the same frames, as ``temporal``: its rolling window (one
 new frame per call, :class:`pose.inference.RollingWindow`) in place of the
 1-frame network, with the faster of its backends within tolerance. Its model
 is ``--temporal-model`` (a checkpoint), else an untrained default
 ``TemporalNet`` of ``--window`` frames; ``--no-temporal`` leaves it out.
-When ``--model`` itself is temporal, ``temporal`` repeats the main figures.
+When ``--model`` itself reads windows (temporal, or a point-set model of
+more than one frame), ``temporal`` repeats the main figures.
 
 ``e2e_cpu`` is the same loop's CPU time (``time.thread_time``): what a frame
 costs with the core to itself, without the time other processes held it (on
@@ -54,7 +59,8 @@ __all__ = ["add_arguments", "run", "format_result", "measure"]
 
 def add_arguments(parser) -> None:
     parser.add_argument("--cfg", default=None, help="chirp profile (default: the packaged mm-Pose profile)")
-    parser.add_argument("--model", default=None, help="mm-Pose checkpoint (default: untrained paper network)")
+    parser.add_argument("--model", default=None,
+                        help="two-radar checkpoint, mm-Pose or point-set (default: untrained paper network)")
     parser.add_argument("--frames", type=int, default=300, help="frames timed end to end (default %(default)s)")
     parser.add_argument("--scene-frames", type=int, default=8, help="distinct simulated frames (default %(default)s)")
     parser.add_argument("--backend-repeat", type=int, default=100, help="batch-1 calls timed per backend")
@@ -77,9 +83,13 @@ def _model(path, window=None):
     if path:
         from pose.checkpoint import load_checkpoint
 
+        from live.pipeline import LIVE_ENCODERS
+
         model = load_checkpoint(path)
-        if model.encoder is None or model.encoder.kind != "mmpose-image":
-            raise ParameterError(f"{path}: the end-to-end benchmark needs a two-radar mm-Pose image model")
+        if model.encoder is None or model.encoder.kind not in LIVE_ENCODERS:
+            raise ParameterError(f"{path}: the end-to-end benchmark needs a two-radar model that fmcw live runs "
+                                 f"(encoder {' or '.join(LIVE_ENCODERS)}), not "
+                                 f"{'none' if model.encoder is None else model.encoder.kind}")
         return model
     import numpy as np
 
@@ -107,14 +117,21 @@ def _stats_ms(seconds) -> dict:
     return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99))}
 
 
-def _temporal(cfg, model, xs, sim, frames, backend_repeat, tolerance_cm, path, window, main=None) -> dict:
+def _encode_all(encoder, clouds):
+    """float32 ``(n, *input_shape)``: every frame's ``(R-1, R-2)`` points of ``clouds``, encoded one by one."""
+    import numpy as np
+
+    return np.concatenate([encoder.encode_frame(p1, p2) for p1, p2 in clouds])
+
+
+def _temporal(cfg, model, clouds, sim, frames, backend_repeat, tolerance_cm, path, window, main=None) -> dict:
     """The e2e loop with the temporal model's rolling window: its backends, the chosen one, model and e2e times."""
     from pose.inference import choose_backend, compare_backends
 
     if main is not None:  # --model is temporal: the main run is this one
         return {"model": path, "window": int(model.window), "backend": main["backend"], "backends": main["backends"],
                 "model_ms": main["model_ms"], "e2e": main["e2e"], "target_model_ms": 2.0}
-    table = compare_backends(model.net, xs, repeat=int(backend_repeat))
+    table = compare_backends(model.net, _encode_all(model.encoder, clouds), repeat=int(backend_repeat))
     chosen = choose_backend(table, tolerance_cm)
     predict = table[chosen]["fn"]
     predict.reset()
@@ -145,7 +162,6 @@ def _loop(cfg, model, predict, frames, n, time_stages=True):
     from fmcw.provenance import pose_power_field
     from live.associate import Associator
     from live.pipeline import cloud_xyzp
-    from pose.data import Clouds
 
     loops = _loops(cfg, model, frames["mountings"])
     power_field = pose_power_field(model.info.get("provenance"))
@@ -174,7 +190,7 @@ def _loop(cfg, model, predict, frames, n, time_stages=True):
         pair = assoc.add("R-2", i * period + 0.002, c2)
         t3 = pc()
         p1, p2 = cloud_xyzp(pair[0], power_field), cloud_xyzp(pair[1], power_field)
-        x = enc.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)])))
+        x = enc.encode_frame(p1, p2)
         t4 = pc()
         joints = predict(x)
         t5 = pc()
@@ -223,7 +239,6 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
     from fmcw.errors import ParameterError
     from pose.inference import build_backend, choose_backend, compare_backends
     from live.pipeline import cloud_xyzp
-    from pose.data import Clouds
 
     torch.set_num_threads(1)
     cfg = load_config(cfg_path)
@@ -236,11 +251,9 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
     power_field = pose_power_field(model.info.get("provenance"))
     for radar, loop in loops.items():
         loop.calibrate(sim[radar])
-    xs = []
-    for k in range(len(sim["R-1"])):
-        p1, p2 = (cloud_xyzp(loops[r].step(sim[r][k], k), power_field) for r in ("R-1", "R-2"))
-        xs.append(model.encoder.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)]))))
-    xs = np.concatenate(xs)
+    clouds = [tuple(cloud_xyzp(loops[r].step(sim[r][k], k), power_field) for r in ("R-1", "R-2"))
+              for k in range(len(sim["R-1"]))]
+    xs = _encode_all(model.encoder, clouds)
     table = compare_backends(model.net, xs, repeat=int(backend_repeat))
     chosen = backend or choose_backend(table, tolerance_cm)
     predict = table[chosen]["fn"] if chosen in table and not table[chosen].get("error") else \
@@ -264,14 +277,15 @@ def measure(cfg_path=None, model_path=None, frames=300, scene_frames=8, backend_
     backends = {k: {kk: vv for kk, vv in v.items() if kk != "fn"} for k, v in table.items()}
     temporal = None
     if model.window > 1 or model.kind == "temporal":
-        temporal = _temporal(cfg, model, xs, sim, frames, backend_repeat, tolerance_cm, model_path, window,
+        temporal = _temporal(cfg, model, clouds, sim, frames, backend_repeat, tolerance_cm, model_path, window,
                              main={"backend": chosen, "backends": backends, "model_ms": _stats_ms(t["model"]),
                                    "e2e": _stats_ms(t["e2e"])})
     elif not no_temporal:
         tmodel = _model(temporal_model, window)
-        if tmodel.kind != "temporal":
-            raise ParameterError(f"--temporal-model {temporal_model}: a {tmodel.kind} model, not a temporal one")
-        temporal = _temporal(cfg, tmodel, xs, sim, frames, backend_repeat, tolerance_cm, temporal_model, window)
+        if not tmodel.reads_windows:
+            raise ParameterError(f"--temporal-model {temporal_model}: a {tmodel.kind} model of single frames, not a "
+                                 "temporal one (a rolling window)")
+        temporal = _temporal(cfg, tmodel, clouds, sim, frames, backend_repeat, tolerance_cm, temporal_model, window)
     return {
         "e2e": e2e,
         "e2e_cpu": _stats_ms(t["e2e_cpu"]),
@@ -305,8 +319,8 @@ def run(args) -> dict:
     if args.model:
         _model(args.model)
     if args.temporal_model and not args.no_temporal:
-        if _model(args.temporal_model).kind != "temporal":
-            raise ParameterError(f"--temporal-model {args.temporal_model}: not a temporal model")
+        if not _model(args.temporal_model).reads_windows:
+            raise ParameterError(f"--temporal-model {args.temporal_model}: not a temporal model (a rolling window)")
     return worker_result(run_single_threaded("bench.e2e", "measure", kwargs), "e2e")
 
 

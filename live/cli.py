@@ -51,10 +51,6 @@ __all__ = ["register"]
 SOURCES = ("sim", "emulated-board", "emulated-dca1000", "board", "dca1000")
 
 
-#: The encoders whose models fmcw live runs: both take the two radars' clouds of one frame (encode_clouds).
-LIVE_ENCODERS = ("mmpose-image", "point-set")
-
-
 def register(sub) -> None:
     from fmcw.cli.options import add_cfg_override_option, add_overwrite_option
     from fmcw.pointcloud import POWER_FIELDS
@@ -283,7 +279,7 @@ def _handler(args) -> int:
     from fmcw.errors import FmcwError, ParameterError
     from pose.checkpoint import load_checkpoint
 
-    from .pipeline import LiveSession
+    from .pipeline import LIVE_ENCODERS, LiveSession
     from .record import Recorder
     from .web import LiveServer
 

@@ -34,7 +34,6 @@ def track_skeletons(encoder, predict, track_frame, r1, r2, centre_xy_m=None):
         Predict each person moved there, then move the skeleton back (:func:`pose.people.recentre_people`,
         as ``fmcw pose predict --tracks`` does); None: as measured.
     """
-    from pose.data import Clouds
     from pose.people import recentre_people, track_points
 
     people, n_amb = track_points(r1, track_frame.point_track, track_frame.tracks, r2)
@@ -43,7 +42,8 @@ def track_skeletons(encoder, predict, track_frame, r1, r2, centre_xy_m=None):
         people, offsets = recentre_people(people, track_frame.tracks, centre_xy_m)
     out = []
     for (tid, mine, mine_r2), off in zip(people, offsets):
-        x = encoder.encode_clouds(Clouds.from_list([mine]), Clouds.from_list([mine_r2]))
+        x = encoder.encode_frame(np.asarray(mine, np.float32).reshape(-1, 5),
+                                 np.asarray(mine_r2, np.float32).reshape(-1, 5))
         joints = np.asarray(predict(x), np.float32).reshape(-1, 25, 3)[0].copy()
         joints[:, :2] -= off.astype(np.float32)
         out.append([tid, joints])

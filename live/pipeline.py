@@ -27,7 +27,10 @@ from fmcw.provenance import pose_chain_options, pose_power_field
 from .associate import RADARS, Associator
 from .stages import Closed, DropOldestQueue, StageMeter
 
-__all__ = ["LiveSession", "Skeleton", "rd_image", "cloud_xyzp"]
+__all__ = ["LIVE_ENCODERS", "LiveSession", "Skeleton", "rd_image", "cloud_xyzp"]
+
+#: The encoders whose models the live loop runs: both take the two radars' clouds of one frame (``encode_frame``).
+LIVE_ENCODERS = ("mmpose-image", "point-set")
 
 _STAGES = ("chain_r1", "chain_r2", "associate", "encode", "model", "e2e")
 
@@ -40,7 +43,10 @@ class Skeleton(dict):
 def cloud_xyzp(cloud, power_field: str = DEFAULT_POWER_FIELD) -> np.ndarray:
     """float32 ``(n, 5)`` rows ``x, y, z, power, velocity`` (pose.data.CLOUD_COLUMNS) of a PointCloud."""
     p = cloud.points
-    return np.stack([p["x_m"], p["y_m"], p["z_m"], p[power_field], p["velocity_mps"]], axis=-1).astype(np.float32)
+    out = np.empty((p.shape[0], 5), np.float32)  # column by column: a third of np.stack's time at live sizes
+    for j, name in enumerate(("x_m", "y_m", "z_m", power_field, "velocity_mps")):
+        out[:, j] = p[name]
+    return out
 
 
 def rd_image(chain, size: int = 64) -> dict:
@@ -156,15 +162,13 @@ class LiveSession:
     # ------------------------------------------------------------------ lifecycle
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the chains' kernels and run the network once, before any frame."""
-        from pose.data import Clouds
-
         for radar, loop in self.loops.items():
             loop.warm_up()
             reference = self.source.reference_frames(radar)  # a replayed capture: calibDcRangeSig from its start
             if reference is not None:
                 loop.calibrate(reference)
-        empty = Clouds(np.zeros((0, 5), np.float32), np.array([0, 0]))
-        self.predict(self.model.encoder.encode_clouds(empty, empty))
+        empty = np.zeros((0, 5), np.float32)
+        self.predict(self.model.encoder.encode_frame(empty, empty))
         reset = getattr(self.predict, "reset", None)
         if reset is not None:  # the warm-up frame is no part of the stream
             reset()
@@ -281,8 +285,6 @@ class LiveSession:
             self._busy["assoc"] = False
 
     def _pose_loop(self):
-        from pose.data import Clouds
-
         q = self.queues["pose"]
         enc = self.model.encoder
         observe_time = getattr(self.predict, "observe_time", None)  # a temporal model's rolling window
@@ -293,7 +295,7 @@ class LiveSession:
             if observe_time is not None:
                 observe_time(f1.timestamp_s)
             p1, p2 = cloud_xyzp(c1, self.power_field), cloud_xyzp(c2, self.power_field)
-            x = enc.encode_clouds(Clouds(p1, np.array([0, len(p1)])), Clouds(p2, np.array([0, len(p2)])))
+            x = enc.encode_frame(p1, p2)
             t1 = time.perf_counter()
             joints = np.asarray(self.predict(x), np.float32).reshape(-1, 25, 3)[0]
             t2 = time.perf_counter()

@@ -62,6 +62,11 @@ The MARS peer (An and Ogras 2021) takes an ``8 × 8 × 5`` map: up to 64
 points sorted by x, then y, then z, channels (x, y, z, Doppler, power),
 zero padding; here its values are normalised by fitted bounds as well.
 
+Each encoder has ``encode_clouds`` (many frames, :class:`pose.data.Clouds`)
+and ``encode_frame`` (one frame's float32 ``(n, 5)`` point arrays: what
+``fmcw live`` and ``fmcw bench e2e`` call every frame, one numba call with
+the bounds checked once), and the two give the same arrays.
+
 Examples
 --------
 >>> import numpy as np
@@ -78,6 +83,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -156,13 +162,18 @@ def _keep_strongest(power, offsets, capacity):
     return keep, new_off, int(np.count_nonzero(~keep))
 
 
+@lru_cache(maxsize=8)
 def _ring_offsets(size):
+    """Pixel steps ``(dr, dc)`` int64, nearest first (Euclidean, ties by row then column): the grid order's
+    search for a free pixel. Cached per size (read-only arrays)."""
     d = np.arange(-(size - 1), size)
     dr, dc = np.meshgrid(d, d, indexing="ij")
     dr = dr.ravel()
     dc = dc.ravel()
     order = np.lexsort((dc, dr, dr * dr + dc * dc))
-    return dr[order].astype(np.int64), dc[order].astype(np.int64)
+    dr, dc = dr[order].astype(np.int64), dc[order].astype(np.int64)
+    dr.flags.writeable = dc.flags.writeable = False
+    return dr, dc
 
 
 @njit(cache=True)
@@ -189,55 +200,156 @@ def _grid_place(depth, other, power, offsets, size, ring_dr, ring_dc, out):
                     break
 
 
+#: Codes of :data:`ORDERS` in the numba kernels.
+_ORDER_CODE = {"depth": 0, "power": 1, "grid": 2}
+
+
 @njit(cache=True)
-def _encode_branch(pts, offsets, col_other, col_third, lo, hi, span, size, by_power, out, branch, clipped):
-    """One branch of :meth:`ImageEncoder.encode_clouds` for every frame, in one pass (orders depth and power).
+def _image_frame(pts, s, n, col_other, col_third, lo, hi, span, size, order, ring_dr, ring_dc, out, f, branch,
+                 clipped):
+    """Points ``pts[s:s + n]`` of frame ``f`` into ``out[f, branch]`` (one plane image), in one pass.
 
     The same arithmetic as :func:`normalise` and :func:`plane_images` (float32, clipped to [0, 1], stable
     sorts): ``lo``, ``hi``, ``span`` are float32 ``(3,)`` bounds of depth, the other axis and the third
-    channel; ``col_third`` < 0 puts 1 in the third channel (``third="constant"``); ``clipped`` int64 ``(3,)``
-    counts the values outside their bounds.
+    channel; ``col_third`` < 0 puts 1 in the third channel (``third="constant"``); ``order`` is
+    :data:`_ORDER_CODE`; ``clipped`` int64 ``(3,)`` counts the values outside their bounds.
     """
+    if n == 0:
+        return
     cap = size * size
-    for f in range(offsets.size - 1):
-        s = offsets[f]
-        n = offsets[f + 1] - s
-        if n == 0:
-            continue
-        d = np.empty(n, np.float32)
-        o = np.empty(n, np.float32)
-        p = np.empty(n, np.float32)
-        for i in range(n):
-            for k, col in ((0, 1), (1, col_other), (2, col_third)):
-                if col < 0:
-                    p[i] = 1.0
-                    continue
-                v = pts[s + i, col]
-                if v < lo[k] or v > hi[k]:
-                    clipped[k] += 1
-                x = (v - lo[k]) / span[k]
-                x = np.float32(0.0) if x < 0.0 else (np.float32(1.0) if x > 1.0 else x)
-                if k == 0:
-                    d[i] = x
-                elif k == 1:
-                    o[i] = x
-                else:
-                    p[i] = x
-        if n > cap:  # the strongest cap points, in their own order
-            sel = np.sort(np.argsort(-p, kind="mergesort")[:cap])
-        else:
-            sel = np.arange(n)
-        key = np.empty(sel.size, np.float32)
-        for j in range(sel.size):
-            key[j] = -p[sel[j]] if by_power else d[sel[j]]
-        rank = np.argsort(key, kind="mergesort")
+    d = np.empty(n, np.float32)
+    o = np.empty(n, np.float32)
+    p = np.empty(n, np.float32)
+    for i in range(n):
+        for k, col in ((0, 1), (1, col_other), (2, col_third)):
+            if col < 0:
+                p[i] = 1.0
+                continue
+            v = pts[s + i, col]
+            if v < lo[k] or v > hi[k]:
+                clipped[k] += 1
+            x = (v - lo[k]) / span[k]
+            x = np.float32(0.0) if x < 0.0 else (np.float32(1.0) if x > 1.0 else x)
+            if k == 0:
+                d[i] = x
+            elif k == 1:
+                o[i] = x
+            else:
+                p[i] = x
+    if n > cap:  # the strongest cap points, in their own order
+        sel = np.sort(np.argsort(-p, kind="mergesort")[:cap])
+    else:
+        sel = np.arange(n)
+    key = np.empty(sel.size, np.float32)
+    for j in range(sel.size):
+        key[j] = d[sel[j]] if order == 0 else -p[sel[j]]
+    rank = np.argsort(key, kind="mergesort")
+    if order == 2:  # grid: strongest first, each at its (other, depth) cell or the nearest free pixel
+        occupied = np.zeros((size, size), np.bool_)
         for t in range(sel.size):
             i = sel[rank[t]]
-            r = t // size
-            c = t - r * size
-            out[f, branch, 0, r, c] = d[i]
-            out[f, branch, 1, r, c] = o[i]
-            out[f, branch, 2, r, c] = p[i]
+            r0 = min(int(o[i] * size), size - 1)
+            c0 = min(int(d[i] * size), size - 1)
+            for k in range(ring_dr.size):
+                r = r0 + ring_dr[k]
+                c = c0 + ring_dc[k]
+                if r >= 0 and r < size and c >= 0 and c < size and not occupied[r, c]:
+                    occupied[r, c] = True
+                    out[f, branch, 0, r, c] = d[i]
+                    out[f, branch, 1, r, c] = o[i]
+                    out[f, branch, 2, r, c] = p[i]
+                    break
+        return
+    for t in range(sel.size):
+        i = sel[rank[t]]
+        r = t // size
+        c = t - r * size
+        out[f, branch, 0, r, c] = d[i]
+        out[f, branch, 1, r, c] = o[i]
+        out[f, branch, 2, r, c] = p[i]
+
+
+@njit(cache=True)
+def _encode_branch(pts, offsets, col_other, col_third, lo, hi, span, size, order, ring_dr, ring_dc, out, branch,
+                   clipped):
+    """One branch of :meth:`ImageEncoder.encode_clouds` for every frame (:func:`_image_frame` each)."""
+    for f in range(offsets.size - 1):
+        s = offsets[f]
+        _image_frame(pts, s, offsets[f + 1] - s, col_other, col_third, lo, hi, span, size, order, ring_dr, ring_dc,
+                     out, f, branch, clipped)
+
+
+@njit(cache=True)
+def _encode_frame_images(p_xy, p_xz, cols, bounds, size, order, ring_dr, ring_dc, out, clipped):
+    """Both images of one frame (:meth:`ImageEncoder.encode_frame`): ``cols`` int64 ``(2, 2)`` (other axis,
+    third channel) and ``bounds`` float32 ``(2, 3, 3)`` (lo, hi, span of depth, other, third) per branch;
+    ``clipped`` int64 ``(2, 3)``."""
+    for branch in range(2):
+        pts = p_xy if branch == 0 else p_xz
+        _image_frame(pts, 0, pts.shape[0], cols[branch, 0], cols[branch, 1], bounds[branch, 0], bounds[branch, 1],
+                     bounds[branch, 2], size, order, ring_dr, ring_dc, out, 0, branch, clipped[branch])
+
+
+@njit(cache=True)
+def _encode_frame_points(p_a, p_b, two, centre, scale, bounds, out, clipped):
+    """The point-set features of one frame (:meth:`PointEncoder.encode_frame`) into ``out[0]``.
+
+    The frame's points are ``p_a``'s, then ``p_b``'s when ``two`` (radar flag 1); ``centre`` float32 ``(3,)``,
+    ``scale`` float32 ``(1,)``, ``bounds`` float32 ``(2, 3)`` (lo, hi, span of velocity and power);
+    ``clipped`` int64 ``(2,)``. Kept points as :func:`point_slots`; returns how many were kept.
+    """
+    n_a = p_a.shape[0]
+    n = n_a + (p_b.shape[0] if two else 0)
+    cap = out.shape[1]
+    kept = 0
+    for rank in range(n):
+        pts = p_a if rank < n_a else p_b
+        i = rank if rank < n_a else rank - n_a
+        slot = rank
+        keep = True
+        if n > cap:
+            slot = (rank * cap) // n
+            keep = rank == (slot * n + cap - 1) // cap
+        for k, col in ((0, 4), (1, 3)):  # velocity, power (pose.data.CLOUD_COLUMNS)
+            v = pts[i, col]
+            if v < bounds[k, 0] or v > bounds[k, 1]:
+                clipped[k] += 1
+            if keep:
+                x = (v - bounds[k, 0]) / bounds[k, 2]
+                out[0, slot, 3 + k] = np.float32(0.0) if x < 0.0 else (np.float32(1.0) if x > 1.0 else x)
+        if keep:
+            for j in range(3):
+                out[0, slot, j] = (pts[i, j] - centre[j]) / scale[0]
+            out[0, slot, 5] = np.float32(0.0) if rank < n_a else np.float32(1.0)
+            out[0, slot, 6] = 1.0
+            kept += 1
+    return kept
+
+
+def _frame_points(points) -> np.ndarray:
+    """One frame's points as the kernels read them: float32 C-contiguous ``(n, 5)`` (pose.data.CLOUD_COLUMNS)."""
+    p = points
+    if type(p) is not np.ndarray or p.dtype != np.float32 or not p.flags.c_contiguous:
+        p = np.ascontiguousarray(p, dtype=np.float32)
+    if p.ndim != 2 or p.shape[1] != 5:
+        raise ParameterError(f"a frame's points must have shape (n_points, 5) with columns (x, y, z, power, "
+                             f"velocity), got {p.shape}")
+    return p
+
+
+def _bounds32(bounds, keys):
+    """float32 ``(3, 3)``: rows lo, hi, span of the ``bounds`` ``keys`` (None: 0, 0, 1), as :func:`normalise`
+    takes them (span 1 where high == low); refuses bounds that :func:`normalise` refuses."""
+    b = np.zeros((3, len(keys)), np.float32)
+    b[2] = 1.0
+    for k, key in enumerate(keys):
+        if key is None:
+            continue
+        low, high = (float(v) for v in bounds[key])
+        if not np.isfinite(low) or not np.isfinite(high) or high < low:
+            raise ParameterError(f"bounds ({low}, {high}) must be finite with high >= low")
+        b[0, k], b[1, k], b[2, k] = low, high, (high - low if high > low else 1.0)
+    return b
 
 
 def plane_images(depth, other, power, offsets, *, size: int = 16, order: str = "depth", out=None):
@@ -445,6 +557,7 @@ class ImageEncoder:
     bounds: dict | None = None
     last_stats: dict = field(default_factory=dict, repr=False, compare=False)
     third: str = "power"
+    _plan: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     kind = "mmpose-image"
 
@@ -521,8 +634,9 @@ class ImageEncoder:
             raise ParameterError(f"cloud_xy has {len(cloud_xy)} frames but cloud_xz has {len(cloud_xz)}")
         b = self.bounds
         out = np.zeros((len(cloud_xy), 2, 3, self.size, self.size), np.float32)
-        if self.order != "grid" and self.third != "density":
-            return self._encode_fast(cloud_xy, cloud_xz, out)
+        plan = self._kernel_plan()
+        if plan is not None:
+            return self._encode_fast(cloud_xy, cloud_xz, out, plan)
         stats = {"n_points": int(cloud_xy.points.shape[0] + cloud_xz.points.shape[0]), "n_clipped": {}, "n_dropped": 0}
         for branch, (cloud, col, key, pkey) in enumerate(
             ((cloud_xy, _X, "lateral_m", "power_xy_db"), (cloud_xz, _Z, "elevation_m", "power_xz_db"))
@@ -541,36 +655,77 @@ class ImageEncoder:
         self.last_stats = stats
         return out
 
-    def _bounds32(self, keys):
-        """float32 ``(lo, hi, span)`` of the bounds ``keys`` as :func:`normalise` takes them."""
-        lo, hi, span = np.zeros(3, np.float32), np.zeros(3, np.float32), np.ones(3, np.float32)
-        for k, key in enumerate(keys):
-            if key is None:
-                continue
-            low, high = (float(v) for v in self.bounds[key])
-            if not np.isfinite(low) or not np.isfinite(high) or high < low:
-                raise ParameterError(f"bounds ({low}, {high}) must be finite with high >= low")
-            lo[k], hi[k], span[k] = low, high, (high - low if high > low else 1.0)
-        return lo, hi, span
+    def encode_frame(self, points_xy, points_xz=None) -> np.ndarray:
+        """Encode one frame: float32 ``(1, 2, 3, N, N)``, the same as :meth:`encode_clouds` of one-frame clouds.
 
-    def _encode_fast(self, cloud_xy, cloud_xz, out):
-        """:meth:`encode_clouds` for the orders depth and power, third channel power, constant or cross: one
-        numba pass per branch (what the live loop runs every frame), equal to the numpy path."""
-        third_col = {"power": (_P, _P), "cross": (_Z, _X), "constant": (-1, -1)}[self.third]
-        third_key = {"power": ("power_xy_db", "power_xz_db"), "cross": ("elevation_m", "lateral_m"),
-                     "constant": (None, None)}[self.third]
+        What the live loop runs every frame: ``points_xy``, ``points_xz`` are float32 ``(n, 5)`` arrays
+        (:data:`pose.data.CLOUD_COLUMNS`; ``points_xz`` None: the XY cloud for both images), encoded in one
+        numba call with the bounds checked once (:meth:`_kernel_plan`), not per frame. ``last_stats`` as
+        :meth:`encode_clouds` gives them.
+        """
+        p1 = _frame_points(points_xy)
+        p2 = p1 if points_xz is None else _frame_points(points_xz)
+        plan = self._kernel_plan()
+        if plan is None:  # third="density": the numpy steps
+            return self.encode_clouds(Clouds(p1, np.array([0, p1.shape[0]])), Clouds(p2, np.array([0, p2.shape[0]])))
+        size = self.size
+        out = np.zeros((1, 2, 3, size, size), np.float32)
+        clipped = np.zeros((2, 3), np.int64)
+        _encode_frame_images(p1, p2, plan["cols"], plan["bounds"], size, plan["order"], plan["ring_dr"],
+                             plan["ring_dc"], out, clipped)
+        n1, n2 = p1.shape[0], p2.shape[0]
+        (d1, o1, t1), (d2, o2, t2) = clipped.tolist()
+        n_clipped = {"depth_m": d1 + d2, "lateral_m": o1, "elevation_m": o2}
+        if self.third == "power":  # cross values are counted under their own axes
+            n_clipped["power_xy_db"], n_clipped["power_xz_db"] = t1, t2
+        cap = size * size
+        self.last_stats = {"n_points": n1 + n2, "n_clipped": n_clipped,
+                           "n_dropped": (n1 - cap if n1 > cap else 0) + (n2 - cap if n2 > cap else 0)}
+        return out
+
+    def _kernel_plan(self):
+        """The numba kernels' constants, made once per (size, order, third, bounds) and kept; None for
+        ``third="density"`` (the numpy steps).
+
+        ``{"cols": int64 (2, 2) other-axis and third-channel columns per branch (-1: constant 1),
+        "bounds": float32 (2, 3, 3) lo, hi, span of (depth, other, third) per branch, "order": code,
+        "ring_dr", "ring_dc": the grid order's search steps}``.
+        """
+        key = (self.size, self.order, self.third, self.bounds)
+        kept = self._plan
+        if kept is not None and kept[0] == key:
+            return kept[1]
+        self._need_bounds()
+        if self.third == "density":
+            plan = None
+        else:
+            third_col = {"power": (_P, _P), "cross": (_Z, _X), "constant": (-1, -1)}[self.third]
+            third_key = {"power": ("power_xy_db", "power_xz_db"), "cross": ("elevation_m", "lateral_m"),
+                         "constant": (None, None)}[self.third]
+            bounds = np.stack([_bounds32(self.bounds, ("depth_m", key_other, third_key[branch]))
+                               for branch, key_other in enumerate(("lateral_m", "elevation_m"))])
+            ring_dr, ring_dc = _ring_offsets(self.size)
+            plan = {"cols": np.array([[_X, third_col[0]], [_Z, third_col[1]]], np.int64), "bounds": bounds,
+                    "order": _ORDER_CODE[self.order], "ring_dr": ring_dr, "ring_dc": ring_dc,
+                    "third_keys": third_key}
+        self._plan = ((self.size, self.order, self.third, dict(self.bounds)), plan)
+        return plan
+
+    def _encode_fast(self, cloud_xy, cloud_xz, out, plan):
+        """:meth:`encode_clouds` with a third channel power, constant or cross: one numba pass per branch,
+        equal to the numpy steps."""
         stats = {"n_points": int(cloud_xy.points.shape[0] + cloud_xz.points.shape[0]), "n_clipped": {},
                  "n_dropped": 0}
         clipped = stats["n_clipped"]
-        for branch, (cloud, col, key) in enumerate(((cloud_xy, _X, "lateral_m"), (cloud_xz, _Z, "elevation_m"))):
-            lo, hi, span = self._bounds32(("depth_m", key, third_key[branch]))
+        for branch, (cloud, key) in enumerate(((cloud_xy, "lateral_m"), (cloud_xz, "elevation_m"))):
+            lo, hi, span = plan["bounds"][branch]
             n = np.zeros(3, np.int64)
-            _encode_branch(cloud.points, cloud.offsets, col, third_col[branch], lo, hi, span, self.size,
-                           self.order == "power", out, branch, n)
+            _encode_branch(cloud.points, cloud.offsets, plan["cols"][branch, 0], plan["cols"][branch, 1], lo, hi,
+                           span, self.size, plan["order"], plan["ring_dr"], plan["ring_dc"], out, branch, n)
             clipped["depth_m"] = clipped.get("depth_m", 0) + int(n[0])
             clipped[key] = int(n[1])
             if self.third == "power":  # cross values are counted under their own axes
-                clipped[third_key[branch]] = int(n[2])
+                clipped[plan["third_keys"][branch]] = int(n[2])
             counts = cloud.offsets[1:] - cloud.offsets[:-1]
             stats["n_dropped"] += int(np.maximum(counts - self.capacity, 0).sum())
         self.last_stats = stats
@@ -650,6 +805,12 @@ class MarsEncoder:
         }
         return out
 
+    def encode_frame(self, points, points_xz=None) -> np.ndarray:
+        """Encode one frame's float32 ``(n, 5)`` points (and R-2's): :meth:`encode_clouds` of one-frame clouds."""
+        one = [_frame_points(p) for p in (points, points_xz) if p is not None]
+        clouds = [Clouds(p, np.array([0, p.shape[0]])) for p in one]
+        return self.encode_clouds(*clouds)
+
     def to_dict(self) -> dict:
         if self.bounds is None:
             raise ParameterError("the encoder has no bounds: call fit(training_data) first")
@@ -706,6 +867,7 @@ class PointEncoder:
     max_points: int = 64
     bounds: dict | None = None
     last_stats: dict = field(default_factory=dict, repr=False, compare=False)
+    _plan: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     kind = "point-set"
     N_FEATURES = 7
@@ -763,6 +925,41 @@ class PointEncoder:
         self.last_stats = {"n_points": int(pts.shape[0]), "n_clipped": clipped,
                            "n_dropped": int(pts.shape[0] - int(keep.sum()))}
         return out
+
+    def encode_frame(self, points, points_xz=None) -> np.ndarray:
+        """Encode one frame: float32 ``(1, max_points, 7)``, the same as :meth:`encode_clouds` of one-frame clouds.
+
+        What the live loop runs every frame: ``points`` (R-1, or the single radar) and ``points_xz`` (R-2, or
+        None) are float32 ``(n, 5)`` arrays (:data:`pose.data.CLOUD_COLUMNS`), encoded in one numba call with
+        the bounds checked once (:meth:`_kernel_plan`), not per frame. ``last_stats`` as :meth:`encode_clouds`
+        gives them.
+        """
+        p1 = _frame_points(points)
+        two = points_xz is not None
+        p2 = _frame_points(points_xz) if two else p1
+        plan = self._kernel_plan()
+        out = np.zeros((1, self.max_points, self.N_FEATURES), np.float32)
+        clipped = np.zeros(2, np.int64)
+        kept = _encode_frame_points(p1, p2, two, plan["centre"], plan["scale"], plan["bounds"], out, clipped)
+        n = p1.shape[0] + (p2.shape[0] if two else 0)
+        v, p = clipped.tolist()
+        self.last_stats = {"n_points": n, "n_clipped": {"velocity_mps": v, "power_db": p}, "n_dropped": n - kept}
+        return out
+
+    def _kernel_plan(self) -> dict:
+        """:func:`_encode_frame_points`' constants, made once per (max_points, bounds) and kept:
+        ``{"centre": float32 (3,), "scale": float32 (1,), "bounds": float32 (2, 3) lo, hi, span of velocity and
+        power}``."""
+        key = (self.max_points, self.bounds)
+        kept = self._plan
+        if kept is not None and kept[0] == key:
+            return kept[1]
+        if self.bounds is None:
+            raise ParameterError("the encoder has no bounds: call fit(training_data) first")
+        plan = {"centre": self.centre_m, "scale": np.array([self.scale_m], np.float32),
+                "bounds": np.ascontiguousarray(_bounds32(self.bounds, ("velocity_mps", "power_db")).T)}
+        self._plan = ((self.max_points, dict(self.bounds)), plan)
+        return plan
 
     def to_dict(self) -> dict:
         if self.bounds is None:

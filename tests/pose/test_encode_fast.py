@@ -1,5 +1,6 @@
-"""The one-pass encoder (:meth:`pose.encode.ImageEncoder.encode_clouds`, orders depth and power) equals the
-public numpy steps it replaces, :func:`pose.encode.normalise` and :func:`pose.encode.plane_images`, exactly."""
+"""The one-pass encoder (:meth:`pose.encode.ImageEncoder.encode_clouds`, every order, third channel power, constant
+or cross) equals the public numpy steps it replaces, :func:`pose.encode.normalise` and
+:func:`pose.encode.plane_images`, exactly."""
 
 import numpy as np
 import pytest
@@ -35,7 +36,7 @@ def _expected(enc, xy, xz):
     return np.stack(out, axis=1)
 
 
-@pytest.mark.parametrize("order", ["depth", "power"])
+@pytest.mark.parametrize("order", ["depth", "power", "grid"])
 @pytest.mark.parametrize("third", ["power", "constant", "cross"])
 def test_one_pass_equals_the_numpy_steps(order, third):
     rng = np.random.default_rng(3)
