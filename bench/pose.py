@@ -104,7 +104,7 @@ def run(args) -> dict:
     old = torch.get_num_threads()
     torch.set_num_threads(int(args.threads))
     try:
-        model = None
+        model = encoded = None  # encoded: the checkpoint whose encoder --data times (a temporal one too)
         temporal_net, temporal_from = None, None
         if getattr(args, "temporal_model", None):
             from pose.checkpoint import load_checkpoint
@@ -113,7 +113,7 @@ def run(args) -> dict:
         if args.model:
             from pose.checkpoint import load_checkpoint
 
-            model = load_checkpoint(args.model)
+            model = encoded = load_checkpoint(args.model)
             net = model.net
             if isinstance(net, WindowNet):  # temporal or point-set: the mm-Pose variants run on untrained weights then
                 temporal_net = temporal_net if temporal_net is not None else net
@@ -128,7 +128,7 @@ def run(args) -> dict:
         x256 = torch.rand((256, *shape), generator=gen)
         eval_x = eval_y = None
         encode_ms = None
-        if model is not None and args.data:
+        if encoded is not None and args.data:
             from fmcw.datasets import strict_data
             from pose.arguments import int_list, str_list
             from pose.data import load_dataset
@@ -136,9 +136,10 @@ def run(args) -> dict:
             with strict_data(args.strict_data):
                 ds = load_dataset(args.data, subjects=int_list(args.subjects), parts=str_list(args.parts))
             t0 = time.perf_counter()
-            eval_x = torch.from_numpy(model.encode(ds))
+            x = encoded.encode(ds)
             encode_ms = 1e3 * (time.perf_counter() - t0) / len(ds)
-            eval_y = ds.joints_m
+            if model is not None:  # the accuracy cost of the variants: on this checkpoint's own inputs
+                eval_x, eval_y = torch.from_numpy(x), ds.joints_m
         compressed = None
         if args.compressed:
             from pose.checkpoint import load_checkpoint
@@ -219,5 +220,5 @@ def format_result(r: dict) -> str:
                      f"(p99 {t['rolling_int8_torchscript_p99_ms']:.3f}); "
                      f"whole window recomputed {t['full_window_median_ms']:.3f} ms")
     if r.get("encode_ms_per_frame") is not None:
-        lines.append(f"encoding (numpy, batched): {r['encode_ms_per_frame']:.3f} ms per frame")
+        lines.append(f"encoding (batched): {r['encode_ms_per_frame']:.3f} ms per frame")
     return "\n".join(lines)
