@@ -76,7 +76,8 @@ def add_arguments(parser) -> None:
 
 
 def _model(path, window=None):
-    """The checkpoint, or an untrained network with encoder bounds of the simulated room.
+    """The checkpoint, or an untrained network with encoder bounds of the simulated room (and the point order
+    of ``fmcw pose train``).
 
     Untrained: the paper's mm-Pose, or with ``window`` a default temporal model of that many frames.
     """
@@ -97,8 +98,11 @@ def _model(path, window=None):
     from pose.checkpoint import PoseModel
     from pose.encode import ImageEncoder
     from pose.model import MmPoseNet, TemporalConfig, TemporalNet
+    from pose.train import TrainConfig
 
-    enc = ImageEncoder(bounds={"depth_m": (0.0, 6.0), "lateral_m": (-3.0, 3.0), "elevation_m": (-1.0, 3.0),
+    # the point order a trained model has by default (fmcw pose train --order)
+    enc = ImageEncoder(order=TrainConfig.order,
+                       bounds={"depth_m": (0.0, 6.0), "lateral_m": (-3.0, 3.0), "elevation_m": (-1.0, 3.0),
                                "power_xy_db": (0.0, 80.0), "power_xz_db": (0.0, 80.0)})
     import torch
 
