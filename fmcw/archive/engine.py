@@ -16,9 +16,12 @@
 - :func:`run_archive` runs the tasks (:func:`fmcw.archive.tasks.run_task`)
   serially or on Dask (``dask.distributed``: a :class:`LocalCluster` of
   ``workers`` single-threaded processes, or the scheduler at ``scheduler``),
-  with a progress bar over completed tasks. Workers write their partitions
-  themselves; only small summaries come back. Before the clock starts, every
-  process builds the chain of each profile once
+  with a progress bar over completed tasks. On Dask, one Dask task runs a
+  few consecutive archive tasks back to back (:func:`task_chunks`: the
+  scheduler's per-task cost paid once for several partitions). Workers write
+  their partitions themselves, one by one; only small summaries come back.
+  Before the clock starts, every process builds the chain of each profile
+  once and runs it on a frame of zeros
   (:func:`fmcw.archive.tasks.prepare_worker`); a local cluster's workers get
   their tasks up front, run without Dask's statistical profiler and without
   its ``MALLOC_TRIM_THRESHOLD_`` (see :func:`local_cluster`).
@@ -52,6 +55,11 @@ ENGINES = ("dask", "serial")
 #: Thread counts of the numeric libraries in Dask workers: one core per worker process.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "NUMBA_NUM_THREADS": "1"}
+#: Archive tasks that one Dask task runs back to back at most: the scheduler's round trips and the worker's
+#: bookkeeping (a few ms of CPU a task, measured) are paid once for several partitions.
+CHUNK_TASKS_MAX = 8
+#: Dask tasks per worker thread at least, so that the last ones still balance the workers.
+CHUNKS_PER_THREAD = 4
 _CAPTURE_SUFFIXES = (".bin", ".pkt", ".pcap", ".pcapng", ".fmcwz")
 _STUDIO_PART = re.compile(r"^(?P<stem>.+)_(?P<n>\d+)\.bin$")
 _CLI_PART = re.compile(r"^(?P<stem>.+)_Raw_(?P<n>\d+)\.bin$")
@@ -399,6 +407,33 @@ def _task_failure(task, exc: BaseException) -> dict:
             "n_points": 0, "damaged_frames": 0}
 
 
+def task_chunks(tasks, n_threads: int) -> list:
+    """``tasks`` in runs of consecutive tasks, one run per Dask task: at most :data:`CHUNK_TASKS_MAX` a run and
+    at least :data:`CHUNKS_PER_THREAD` runs per worker thread (where there are that many tasks).
+
+    Examples
+    --------
+    >>> [len(c) for c in task_chunks(list(range(40)), 2)], [len(c) for c in task_chunks(list(range(5)), 2)]
+    ([5, 5, 5, 5, 5, 5, 5, 5], [1, 1, 1, 1, 1])
+    """
+    tasks = list(tasks)
+    size = max(1, min(CHUNK_TASKS_MAX, -(-len(tasks) // (CHUNKS_PER_THREAD * max(1, int(n_threads))))))
+    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
+
+
+def run_chunk(tasks, out_dir, fn=None) -> list:
+    """Run archive tasks one after the other in this process (what one Dask task does): a summary dict each;
+    a task that raises gets its failure summary and the next one runs."""
+    fn = run_task if fn is None else fn
+    out = []
+    for t in tasks:
+        try:
+            out.append(fn(t, out_dir))
+        except Exception as exc:  # noqa: BLE001 - MemoryError, a timeout ...: this task is reported
+            out.append(_task_failure(t, exc))
+    return out
+
+
 def _progress(total, disable):
     from tqdm import tqdm
 
@@ -515,27 +550,30 @@ def run_archive(tasks, out_dir, *, engine="serial", scheduler=None, workers=None
         client.run(prepare_worker, profiles)
         t0 = time.perf_counter()
         run = uuid.uuid4().hex[:8]
-        futures = client.map(fn, tasks, out_dir=out, key=[f"fmcw-archive-{run}-{t.partition}" for t in tasks],
-                             pure=False)
-        keyed = dict(zip((f.key for f in futures), tasks))
+        # several partitions per Dask task (task_chunks); each partition is still written on its own, atomically
+        chunks = task_chunks(tasks, sum(client.nthreads().values()))
+        futures = client.map(run_chunk, chunks, out_dir=out, fn=task_fn,
+                             key=[f"fmcw-archive-{run}-{c[0].partition}-{len(c)}" for c in chunks], pure=False)
+        keyed = dict(zip((f.key for f in futures), chunks))
         with _progress(len(tasks), not progress) as bar:
-            # results fetched as each task completes, concurrently (not one blocking round trip after another)
-            for fut, r in as_completed(futures, with_results=True, raise_errors=False):
+            # results fetched as each chunk completes, concurrently (not one blocking round trip after another)
+            for fut, rs in as_completed(futures, with_results=True, raise_errors=False):
+                chunk = keyed[fut.key]
                 try:
-                    if isinstance(r, BaseException):  # cancelled
-                        raise r
+                    if isinstance(rs, BaseException):  # cancelled
+                        raise rs
                     if fut.status == "error":  # (type, exception, traceback)
-                        raise r[1].with_traceback(r[2])
+                        raise rs[1].with_traceback(rs[2])
                 except KilledWorker as exc:
-                    t = keyed[fut.key]
-                    r = {"partition": t.partition, "capture_id": t.capture_id, "n_frames": t.n_frames,
-                         "status": "error", "error": f"frames [{t.frame_start}, {t.frame_stop}) killed its workers "
-                                                     f"repeatedly ({exc})"}
-                except Exception as exc:  # noqa: BLE001 - raised in the task (MemoryError, a timeout ...)
-                    r = _task_failure(keyed[fut.key], exc)
-                _collect(result, r, by_part)
+                    rs = [{"partition": t.partition, "capture_id": t.capture_id, "n_frames": t.n_frames,
+                           "status": "error", "error": f"frames [{t.frame_start}, {t.frame_stop}) killed its "
+                                                       f"workers repeatedly ({exc})"} for t in chunk]
+                except Exception as exc:  # noqa: BLE001 - raised in the chunk, outside its tasks
+                    rs = [_task_failure(t, exc) for t in chunk]
+                for r in rs:
+                    _collect(result, r, by_part)
                 fut.release()
-                bar.update(1)
+                bar.update(len(chunk))
         result.seconds = time.perf_counter() - t0
     finally:
         if own_client is not None:

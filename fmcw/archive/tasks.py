@@ -240,11 +240,14 @@ def process_task(task: ArchiveTask):
 
 
 def prepare_worker(tasks) -> int:
-    """Build, in this process, the chain (and its FFTW plans) of every profile and settings among ``tasks``, and
-    load the Parquet writer: what a Dask worker does once before its first task. Returns the chains built."""
+    """Build, in this process, the chain (and its FFTW plans) of every profile and settings among ``tasks``, run
+    it once on a frame of zeros (its numba kernels loaded) and load the Parquet writer: what a Dask worker does
+    once before its first task. Returns the chains built."""
     from . import parquet  # noqa: F401 - pyarrow, loaded once
 
     import pyarrow  # noqa: F401
+
+    from ..chain import FrameLoop
 
     seen = set()
     for task in tasks:
@@ -253,7 +256,7 @@ def prepare_worker(tasks) -> int:
             key = (commands, task.device, task.settings_json)
             if key not in seen:
                 seen.add(key)
-                _cached_chain(task, cfg, commands)
+                FrameLoop(_cached_chain(task, cfg, commands)).warm_up()
         except FmcwError:  # the task itself reports it
             continue
     return len(seen)

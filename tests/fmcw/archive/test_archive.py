@@ -114,6 +114,37 @@ def test_dask_two_workers_equals_serial(sim_dir, serial_table, client, tmp_path)
         assert m["toolkit_version"] and m["timestamp_origin"] == "utc"
 
 
+def _fail_one(partition):
+    def fn(task, out_dir):
+        if task.partition == partition:
+            raise ValueError("this partition's task broke")
+        return run_task(task, out_dir)
+
+    return fn
+
+
+def test_dask_runs_several_partitions_per_task_and_a_failing_one_alone(sim_dir, serial_table, client, tmp_path):
+    import cloudpickle
+
+    from fmcw.archive.engine import task_chunks
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    out = tmp_path / "chunks.parquet"
+    tasks, res = _archive([sim_dir], out, engine="dask", client=client, k=2)
+    assert [len(c) for c in task_chunks(tasks, 2)] == [3] * 8  # 24 partitions, 8 Dask tasks on 2 workers
+    assert res.computed == len(tasks) == 24 and not res.failed
+    assert len(list(out.glob("*.parquet"))) == 24
+    _assert_tables_equal(read_archive(out), serial_table)
+    # one task of a chunk raises: it is reported, its chunk-mates before and after it are written
+    out = tmp_path / "one_bad.parquet"
+    planned = plan_archive(find_captures([sim_dir]), out, chain_settings(peak_grouping=False), frames_per_task=2)[0]
+    bad = planned[4]  # the middle one of the second chunk
+    tasks, res = _archive([sim_dir], out, engine="dask", client=client, k=2, task_fn=_fail_one(bad.partition))
+    assert res.computed == 23 and list(res.failed) == [bad.capture_path]
+    assert "ValueError: this partition's task broke" in res.failed[bad.capture_path]
+    assert {f.name for f in out.glob("*.parquet")} == {t.partition for t in tasks} - {bad.partition}
+
+
 def _kill_once(marker):
     def fn(task, out_dir):
         try:
