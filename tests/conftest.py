@@ -39,6 +39,7 @@ SLOW = (
     "tests/fmcw/cli/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[pose-train[data]-missing]",
     "tests/fmcw/archive/test_archive.py::test_dask_two_workers_equals_serial",
     "tests/fmcw/archive/test_archive.py::test_dask_skips_corrupt_capture",
+    "tests/fmcw/archive/test_archive.py::test_dask_runs_several_partitions_per_task_and_a_failing_one_alone",
     "tests/fmcw/chain/test_chain_stages.py::test_public_steps_equal_chain_stages",
     "tests/fmcw/capture/test_capture_bad.py::test_five_packets_cannot_describe_a_4_gib_stream",
     "tests/fmcw/simulate/test_simulate_signal.py::test_fast_mode_close_to_exact_for_slow_targets",
