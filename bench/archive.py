@@ -15,12 +15,18 @@ clock starts; the clock covers planning-free task execution and writing.
 The measurement runs in a child process with one thread per numeric
 library (inherited by the workers).
 
-``--json`` prints ``{"serial": {"frames_per_s"}, "dask": {"workers": {"1":
-frames_per_s, "2": frames_per_s}}, "scaling_efficiency", "per_core_vs_serial",
-"load_average", ...}``; ``scaling_efficiency`` is the 2-worker rate over
-twice the 1-worker rate, ``per_core_vs_serial`` the 1-worker rate over the
-serial rate. Targets: per-core rate within 20 % of serial, 2 workers >= 1.8x
-one worker on a 2-core machine. Each engine runs ``--repeat`` times (default
+``--json`` prints ``{"serial": {"frames_per_s", "cpu_ms_per_frame"}, "dask":
+{"workers": {"1": frames_per_s, "2": frames_per_s}, "cpu_ms_per_frame_workers",
+"cpu_ms_per_frame_client"}, "scaling_efficiency", "per_core_vs_serial",
+"per_core_cpu_vs_serial", "load_average", ...}``; ``scaling_efficiency`` is the
+2-worker rate over twice the 1-worker rate, ``per_core_vs_serial`` the
+1-worker rate over the serial rate. The CPU time of the reported runs, per
+frame: ``serial.cpu_ms_per_frame`` (the process), Dask's summed over its
+workers and, apart, this process's (client and local scheduler);
+``per_core_cpu_vs_serial`` is serial's over one worker's, the per-core ratio
+that other load on the machine does not change. Targets: per-core rate
+within 20 % of serial, 2 workers >= 1.8x one worker on a 2-core machine.
+Each engine runs ``--repeat`` times (default
 3) and its fastest run is reported (the machine's other load only slows a
 run down); ``runs_frames_per_s`` lists every run, which shows the noise.
 """
@@ -85,6 +91,14 @@ def _warm():
     return True
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) this process has used: the client's, or a worker's through ``client.run``."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def measure(frames=200, captures=4, frames_per_task=None, repeat=3) -> dict:
     import shutil
     import tempfile
@@ -100,12 +114,21 @@ def measure(frames=200, captures=4, frames_per_task=None, repeat=3) -> dict:
     scratch = tempfile.mkdtemp(prefix="fmcw-bench-archive-")
     out = {"captures": len(caps), "frames_per_capture": frames, "frames_per_task": frames_per_task}
     try:
-        def once(name, **kw):
+        def once(name, client=None, **kw):
+            """One run; its CPU milliseconds per frame are set on the result: ``cpu_ms_workers`` (this process
+            when serial, the sum over the workers on Dask) and ``cpu_ms_client`` (this process: the client and
+            the local cluster's scheduler on Dask)."""
             folder = os.path.join(scratch, name)
             tasks, _, failed = plan_archive(caps, folder, settings, frames_per_task=frames_per_task)
             if failed:
                 raise RuntimeError(f"bench archive: captures failed: {failed}")
-            res = run_archive(tasks, folder, progress=False, **kw)
+            w0, c0 = (client.run(_cpu_s) if client is not None else {}), _cpu_s()
+            res = run_archive(tasks, folder, progress=False, client=client, **kw)
+            c1, w1 = _cpu_s(), (client.run(_cpu_s) if client is not None else {})
+            ms = 1e3 / max(res.n_frames, 1)
+            res.cpu_ms_client = (c1 - c0) * ms
+            res.cpu_ms_workers = sum(w1[k] - w0[k] for k in w1 if k in w0) * ms if client is not None \
+                else res.cpu_ms_client
             shutil.rmtree(folder)
             return res
 
@@ -115,8 +138,10 @@ def measure(frames=200, captures=4, frames_per_task=None, repeat=3) -> dict:
         serial = [once(f"serial-{i}", engine="serial") for i in range(runs)]
         res = max(serial, key=lambda r: r.frames_per_s)
         out["serial"] = {"frames_per_s": res.frames_per_s, "n_frames": res.n_frames, "tasks": res.computed,
-                         "seconds": res.seconds, "runs_frames_per_s": [r.frames_per_s for r in serial]}
-        out["dask"] = {"workers": {}, "seconds": {}, "runs_frames_per_s": {}}
+                         "seconds": res.seconds, "runs_frames_per_s": [r.frames_per_s for r in serial],
+                         "cpu_ms_per_frame": res.cpu_ms_workers}
+        out["dask"] = {"workers": {}, "seconds": {}, "runs_frames_per_s": {}, "cpu_ms_per_frame_workers": {},
+                       "cpu_ms_per_frame_client": {}}
         for n in (1, 2):
             cluster = local_cluster(n, silence_logs=40)
             client = Client(cluster)
@@ -130,6 +155,8 @@ def measure(frames=200, captures=4, frames_per_task=None, repeat=3) -> dict:
             out["dask"]["workers"][str(n)] = res.frames_per_s
             out["dask"]["seconds"][str(n)] = res.seconds
             out["dask"]["runs_frames_per_s"][str(n)] = [r.frames_per_s for r in dask]
+            out["dask"]["cpu_ms_per_frame_workers"][str(n)] = res.cpu_ms_workers
+            out["dask"]["cpu_ms_per_frame_client"][str(n)] = res.cpu_ms_client
         out["repeat"] = runs
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
@@ -137,6 +164,8 @@ def measure(frames=200, captures=4, frames_per_task=None, repeat=3) -> dict:
     out["scaling_efficiency"] = r2 / (2 * r1)
     out["speedup_2_over_1"] = r2 / r1
     out["per_core_vs_serial"] = r1 / out["serial"]["frames_per_s"]
+    # the same ratio in CPU time (what a frame costs a core, whatever else the machine runs): serial over 1 worker
+    out["per_core_cpu_vs_serial"] = out["serial"]["cpu_ms_per_frame"] / out["dask"]["cpu_ms_per_frame_workers"]["1"]
     out["load_average"] = list(os.getloadavg())
     out["cpu_count"] = os.cpu_count()
     return out
@@ -155,5 +184,7 @@ def format_result(r: dict) -> str:
     return (f"archive of {r['captures']} captures x {r['frames_per_capture']} frames: serial "
             f"{r['serial']['frames_per_s']:.1f} frames/s; dask 1 worker {w['1']:.1f}, 2 workers {w['2']:.1f} "
             f"frames/s; per core vs serial {r['per_core_vs_serial']:.2f}, 2 workers / 1 = "
-            f"{r['speedup_2_over_1']:.2f} (efficiency {r['scaling_efficiency']:.2f}); load average "
-            f"{r['load_average'][0]:.1f} on {r['cpu_count']} cores")
+            f"{r['speedup_2_over_1']:.2f} (efficiency {r['scaling_efficiency']:.2f}); CPU ms a frame: serial "
+            f"{r['serial']['cpu_ms_per_frame']:.2f}, dask workers 1: {r['dask']['cpu_ms_per_frame_workers']['1']:.2f}, "
+            f"2: {r['dask']['cpu_ms_per_frame_workers']['2']:.2f} (per core vs serial "
+            f"{r['per_core_cpu_vs_serial']:.2f}); load average {r['load_average'][0]:.1f} on {r['cpu_count']} cores")

@@ -47,6 +47,7 @@ SLOW = (
     "tests/fmcw/chain/test_plotting.py::test_plot_point_file_views_and_gif",
     # measured at 1.5 s or more in a `make check` run (2 cores, one of them busy), so that the quick loop stays quick
     "tests/bench/test_bench_e2e.py::test_e2e_json_keys_and_backends",
+    "tests/bench/test_bench_archive.py",
     "tests/bench/test_bench_e2e.py::test_e2e_times_a_point_set_checkpoint_as_the_temporal_model",
     "tests/fmcw/archive/test_archive.py::test_worker_killed_mid_run_result_complete_without_duplicates",
     "tests/fmcw/cli/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[archive-compress[sources]-wrong-kind]",
