@@ -145,6 +145,25 @@ def test_dask_runs_several_partitions_per_task_and_a_failing_one_alone(sim_dir, 
     assert {f.name for f in out.glob("*.parquet")} == {t.partition for t in tasks} - {bad.partition}
 
 
+def _worker_chains():
+    """``{id: chain settings (JSON)}`` of the chains this process keeps (fmcw.archive.tasks' per-process cache)."""
+    from fmcw.archive import tasks
+
+    return {id(chain): key[2] for key, chain in tasks._CHAIN_CACHE.items()}
+
+
+def test_each_worker_builds_the_chain_of_a_profile_once(sim_dir, client, tmp_path):
+    _archive([sim_dir], tmp_path / "a.parquet", engine="dask", client=client, k=2)  # R-1 and R-2: one profile
+    import json
+
+    mine = json.dumps(chain_settings(peak_grouping=False), sort_keys=True)
+    before = client.run(_worker_chains)
+    assert len(before) == 2
+    assert all(list(chains.values()).count(mine) == 1 for chains in before.values())  # one chain for both captures
+    _archive([sim_dir], tmp_path / "b.parquet", engine="dask", client=client, k=2)  # 24 more tasks
+    assert client.run(_worker_chains) == before  # the same chain objects: none built again, in any task
+
+
 def _kill_once(marker):
     def fn(task, out_dir):
         try:
