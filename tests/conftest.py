@@ -39,6 +39,7 @@ SLOW = (
     "tests/fmcw/cli/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[pose-train[data]-missing]",
     "tests/fmcw/archive/test_archive.py::test_dask_two_workers_equals_serial",
     "tests/fmcw/archive/test_archive.py::test_dask_skips_corrupt_capture",
+    "tests/fmcw/archive/test_archive.py::test_dask_runs_several_partitions_per_task_and_a_failing_one_alone",
     "tests/fmcw/chain/test_chain_stages.py::test_public_steps_equal_chain_stages",
     "tests/fmcw/capture/test_capture_bad.py::test_five_packets_cannot_describe_a_4_gib_stream",
     "tests/fmcw/simulate/test_simulate_signal.py::test_fast_mode_close_to_exact_for_slow_targets",
@@ -46,6 +47,8 @@ SLOW = (
     "tests/fmcw/chain/test_plotting.py::test_plot_point_file_views_and_gif",
     # measured at 1.5 s or more in a `make check` run (2 cores, one of them busy), so that the quick loop stays quick
     "tests/bench/test_bench_e2e.py::test_e2e_json_keys_and_backends",
+    "tests/bench/test_bench_archive.py",
+    "tests/bench/test_bench_e2e.py::test_e2e_times_a_point_set_checkpoint_as_the_temporal_model",
     "tests/fmcw/archive/test_archive.py::test_worker_killed_mid_run_result_complete_without_duplicates",
     "tests/fmcw/cli/test_cli_exit_codes.py::test_wrong_input_exits_2_with_one_line[archive-compress[sources]-wrong-kind]",
     "tests/fmcw/cli/test_first_run.py::test_compiling_the_kernels_is_announced_once_then_they_come_from_the_cache",
