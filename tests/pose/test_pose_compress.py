@@ -160,6 +160,6 @@ def test_compress_checkpoint_at_full_rank_changes_nothing(toy, tmp_path):
     with pytest.raises(ParameterError, match="calibration-frames = 0"):
         compress_checkpoint(base, ds, output=tmp_path / "x.pt", calibration_frames=0)
     mars = train_model(ds, None, TrainConfig(model="mars", epochs=1, progress=False))
-    with pytest.raises(ParameterError, match="mars.pt is not an mm-Pose or temporal model"):
+    with pytest.raises(ParameterError, match="mars.pt is a mars model; `pose compress` factorises the mm-Pose"):
         compress_checkpoint(mars, ds, output=tmp_path / "x.pt", source="mars.pt")
     assert not (tmp_path / "x.pt").exists()
