@@ -83,6 +83,40 @@ STAGES = ("convert", "range_fft", "doppler", "cfar", "locate")
 _LOG2_TO_DB = 20.0 * math.log10(2.0)
 
 
+#: ``FMCW_FFTW_WISDOM=0`` makes every chain plan its FFTW transform afresh (no wisdom file).
+WISDOM_ENV = "FMCW_FFTW_WISDOM"
+
+
+def fftw_wisdom_path():
+    """The chain's FFTW wisdom file, one per machine and FFTW build, in the download cache (None: turned off).
+
+    ``$FMCW_CACHE/fftw/wisdom-<machine>-<cpu>-<pyfftw version>.json`` (:func:`fmcw.datasets.cache_root`):
+    a plan measured on one CPU is reused on that CPU only. See :mod:`fmcw.dsp.batched_fft` for why.
+    """
+    import hashlib
+    import os
+    import platform
+
+    if os.environ.get(WISDOM_ENV, "1") == "0":
+        return None
+    from .datasets import cache_root
+
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    try:
+        from importlib.metadata import version
+
+        fftw = version("pyfftw")
+    except Exception:  # noqa: BLE001 - no pyfftw metadata: the file name just says so
+        fftw = "unknown"
+    tag = hashlib.sha256(f"{platform.machine()}|{cpu}|{fftw}".encode()).hexdigest()[:12]
+    return cache_root() / "fftw" / f"wisdom-{platform.machine()}-{tag}.json"
+
+
 def default_cfar(direction: str, n_virtual: int) -> CfarParams:
     """TI's out-of-box xWR16xx CFAR for a direction, when a profile has no cfarCfg.
 
@@ -360,7 +394,8 @@ class Chain:
         # buffers
         # one extra "loop": the windowed loop mean, for static clutter removal after the Doppler FFT
         extra = 1 if (s.clutter_removal and s.complex_adc) else 0
-        self._range_fft = BatchedFft((s.n_loops + extra, nv, s.n_range_fft), fft_backend)
+        self._range_fft = BatchedFft((s.n_loops + extra, nv, s.n_range_fft), fft_backend,
+                                     wisdom_path=fftw_wisdom_path() if fft_backend != "scipy" else None)
         self._rin = self._range_fft.buffer
         self._declutter_late = bool(extra)
         self._wspec = window_spectrum(s.doppler_window, s.n_doppler)
