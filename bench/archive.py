@@ -37,12 +37,17 @@ import os
 
 from ._worker import run_single_threaded, worker_result
 
+#: Frames per capture by default: 4 x 600 frames are about 1.2 s of serial work at 2000 frames/s, so the
+#: rates measure throughput; with 200 a 2-worker run lasted 0.26 s and Dask's fixed start of a run
+#: (about 0.03 s) was a tenth of it (2 workers 1.68-1.73x one worker, against 1.80-1.86x with 600).
+DEFAULT_FRAMES = 600
+
 __all__ = ["add_arguments", "run", "format_result", "measure", "make_archive"]
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--captures", type=int, default=4, help="captures in the archive (default %(default)s)")
-    parser.add_argument("--frames", type=int, default=200, help="frames per capture (default %(default)s)")
+    parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="frames per capture (default %(default)s)")
     parser.add_argument("--frames-per-task", type=int, default=None, help="frames per task (default about 1 s)")
     parser.add_argument("--repeat", type=int, default=3,
                         help="runs of each engine; the fastest is reported, all are listed (default %(default)s)")
@@ -99,7 +104,7 @@ def _cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def measure(frames=200, captures=4, frames_per_task=None, repeat=3) -> dict:
+def measure(frames=DEFAULT_FRAMES, captures=4, frames_per_task=None, repeat=3) -> dict:
     import shutil
     import tempfile
     import time
