@@ -185,9 +185,9 @@ def test_sdk2_points_carry_the_chain_bins(cfg):
 
 
 def test_a_machine_slower_than_the_frame_period_skips_frames_and_says_so(cfg):
-    # pace at 2 ms: simulating and processing a frame of this profile takes longer
+    # pace at 0.2 ms: simulating and processing a frame of this profile takes longer on any machine
     # (the frame numbers run far ahead: a target that recedes would leave the profile's range)
-    with EmulatedBoard(scene=_pinned_target, seed=3, frame_period_s=0.002, ring_frames=2, prefill_frames=1) as emu:
+    with EmulatedBoard(scene=_pinned_target, seed=3, frame_period_s=0.0002, ring_frames=2, prefill_frames=1) as emu:
         with Board(emu.cli_port) as board, serial.Serial(emu.data_port, 921600, timeout=0.05) as data:
             board.configure(cfg, start=True)
             parser = UartParser(cfg)
@@ -197,7 +197,7 @@ def test_a_machine_slower_than_the_frame_period_skips_frames_and_says_so(cfg):
             assert time.monotonic() - t0 < 10  # hang guard
         stats = emu.stream_stats()
     assert len(frames) == 8
-    assert stats["frames_skipped"] > 0 and stats["mean_simulate_s"] + stats["mean_chain_s"] > 0.002
+    assert stats["frames_skipped"] > 0 and stats["mean_simulate_s"] + stats["mean_chain_s"] > 0.0002
     assert 0 < parser.stats.frames_missing <= stats["frames_skipped"] + stats["frames_dropped"]
     for f in frames[1:]:
         assert f.stats.inter_frame_processing_margin_s == 0.0
