@@ -41,7 +41,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import CaptureError, FmcwError, ParameterError
+from ..errors import FmcwError, ParameterError
 from .parquet import TMP_NAME, partition_problem
 from .tasks import ArchiveTask, build_chain, capture_metadata, prepare_worker, run_task
 

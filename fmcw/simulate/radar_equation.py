@@ -120,7 +120,7 @@ class AntennaPattern:
         d = np.asarray(direction_board, dtype=np.float64)
         norm = np.linalg.norm(d, axis=-1)
         norm = np.where(norm > 0, norm, 1.0)
-        x, y, z = d[..., 0] / norm, d[..., 1] / norm, d[..., 2] / norm
+        x, y = d[..., 0] / norm, d[..., 1] / norm  # the vertical component enters through hypot(x, y)
         horiz = np.hypot(x, y)
         cos_el = horiz
         cos_az = np.where(horiz > 0, y / np.where(horiz > 0, horiz, 1.0), 0.0)
