@@ -19,6 +19,7 @@ import pytest
 #: parametrisation) or, ending in ``*``, the tests whose ids start so; an entry that names no test of a collected
 #: file is reported in the warnings summary, so the list does not rot unseen.
 SLOW = (
+    "tests/fmcw/dsp/test_batched_fft.py::test_fftw_wisdom_file_makes_every_later_process_run_the_same_plan",
     "tests/live/test_live_memory.py::test_rss_flat_over_long_fast_replay",
     "tests/live/test_live_browser.py",
     "tests/live/test_live_pipeline.py::test_cli_live_bad_input_exits_2",
