@@ -216,6 +216,9 @@ def register(sub) -> None:
     training.add_argument("--augment-scale", type=float, default=None, metavar="A",
                           help="point-set model: scale each training frame's points and skeleton together about "
                                "the training box's centre by a factor in [1-A, 1+A], anew every batch (default 0: off)")
+    training.add_argument("--augment-drop-r2", type=float, default=None, metavar="P",
+                          help="point-set model: with probability P a training frame loses all its R-2 points, as "
+                               "for a person outside R-2's field of view (default 0: off)")
     training.add_argument("--optimizer", default=None, choices=("adam", "adamw"),
                           help="adam (weight decay as an L2 gradient term) or adamw (decoupled; default adam)")
     training.add_argument("--schedule", default=None, choices=("constant", "plateau"),
@@ -301,7 +304,8 @@ def register(sub) -> None:
 #: Options of ``pose train`` that only the temporal model reads (TrainConfig fields; unset: its defaults).
 _TEMPORAL_OPTIONS = ("window", "pool", "temporal", "newest_features", "chunk_frames")
 #: Options of ``pose train`` that only the point-set model reads (``--window`` and ``--chunk-frames`` too).
-_POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop", "augment_scale")
+_POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop", "augment_scale",
+                  "augment_drop_r2")
 #: Options that the temporal and the point-set models share.
 _WINDOW_OPTIONS = ("window", "chunk_frames")
 

@@ -139,6 +139,11 @@ class TrainConfig:
     augment_drop : float
         Point-set model: each point of a training frame left out with this
         probability, anew every batch. 0: off.
+    augment_drop_r2 : float
+        Point-set model: with this probability a training frame (a run of
+        windows: all its frames) loses every R-2 point, as when a person
+        stands outside R-2's narrow horizontal field of view (46 degrees off
+        its boresight in ``make demo``'s crowd). 0: off.
     augment_scale : float
         Point-set model: each training frame's points and skeleton scaled
         together about the encoder's centre by a factor drawn uniformly from
@@ -183,6 +188,7 @@ class TrainConfig:
     augment_mirror: bool = False
     augment_drop: float = 0.0
     augment_scale: float = 0.0
+    augment_drop_r2: float = 0.0
 
     def __post_init__(self):
         if self.window is None:  # the model's own default
@@ -202,13 +208,15 @@ class TrainConfig:
             raise ParameterError(f"schedule = {self.schedule!r} is unknown; allowed: {SCHEDULES}")
         if not (0.0 <= float(self.augment_drop) < 1.0):
             raise ParameterError(f"augment_drop = {self.augment_drop!r} is outside the allowed range [0, 1)")
+        if not (0.0 <= float(self.augment_drop_r2) <= 1.0):
+            raise ParameterError(f"augment_drop_r2 = {self.augment_drop_r2!r} is outside the allowed range [0, 1]")
         if not (0.0 <= float(self.augment_scale) < 1.0):
             raise ParameterError(f"augment_scale = {self.augment_scale!r} is outside the allowed range [0, 1)")
         if not (0.0 <= float(self.augment_rotate_deg) <= 180.0):
             raise ParameterError(f"augment_rotate_deg = {self.augment_rotate_deg!r} is outside the allowed "
                                  "range [0, 180]")
         if self.model != "points" and (self.augment_drop or self.augment_rotate_deg or self.augment_mirror
-                                        or self.augment_scale):
+                                        or self.augment_scale or self.augment_drop_r2):
             raise ParameterError("rotation, mirror, scale and point-dropout augmentation are for the point-set model "
                                  f"(model='points'); this trains {self.model!r}")
         for name, low in (("epochs", 0), ("batch_size", 1), ("patience", 1), ("image_size", 1), ("window", 1),
@@ -436,7 +444,8 @@ class _PointAugment:
         self.mirror = bool(cfg.augment_mirror)
         self.drop = float(cfg.augment_drop)
         self.scale = float(cfg.augment_scale)
-        self.active = bool(self.angle or self.mirror or self.drop or self.scale)
+        self.drop_r2 = float(cfg.augment_drop_r2)
+        self.active = bool(self.angle or self.mirror or self.drop or self.scale or self.drop_r2)
         self.chunk = max(1, int(cfg.chunk_frames))
         self.gen, self.device = gen, device
         if self.active:
@@ -454,9 +463,17 @@ class _PointAugment:
         return (theta.cos().to(self.device), theta.sin().to(self.device), flip.to(self.device),
                 k.to(self.device))
 
-    def _points(self, x, c, s, f, k):
-        """Frames ``(m, P, F)`` moved by per-frame ``c, s, f, k``; points dropped."""
+    def _draw_r2_off(self, n):
+        """``(n,)`` bool: which samples lose their R-2 points (None when off; drawn after :meth:`_draw`)."""
+        if not self.drop_r2:
+            return None
+        return (torch.rand(n, generator=self.gen) < self.drop_r2).to(self.device)
+
+    def _points(self, x, c, s, f, k, r2_off=None):
+        """Frames ``(m, P, F)`` moved by per-frame ``c, s, f, k``; points dropped (R-2's all, where ``r2_off``)."""
         x = x.clone()
+        if r2_off is not None:  # column 5 is the R-2 flag (pose.encode.PointEncoder): its slots become empty
+            x = x * ~(r2_off[:, None] & (x[..., 5] > 0.5))[..., None]
         px = torch.where(f[:, None], -x[..., 0], x[..., 0])
         py = x[..., 1]
         x[..., 0], x[..., 1] = c[:, None] * px - s[:, None] * py, s[:, None] * px + c[:, None] * py
@@ -479,7 +496,7 @@ class _PointAugment:
         """``(standardised output, standardised target)`` of the augmented batch ``idx``."""
         if windows is None:
             c, s, f, k = self._draw(idx.numel())
-            xb = self._points(x[idx], c, s, f, k)
+            xb = self._points(x[idx], c, s, f, k, self._draw_r2_off(idx.numel()))
             return net.forward_standardised(xb), net.standardise(self._joints(joints_m[idx], c, s, f, k))
         # one move per run of consecutive windows (a batch is made of runs of ``chunk_frames``), its
         # windows' frames together, and each of the run's frames encoded once: a move per window would
@@ -492,7 +509,9 @@ class _PointAugment:
         keys, where = torch.unique(run[:, None] * x.shape[0] + w, return_inverse=True)
         frame, frame_run = keys % x.shape[0], keys // x.shape[0]
         c, s, f, k = self._draw(int(run[-1]) + 1)
-        moved = self._points(x[frame], c[frame_run], s[frame_run], f[frame_run], k[frame_run])
+        r2_off = self._draw_r2_off(int(run[-1]) + 1)
+        moved = self._points(x[frame], c[frame_run], s[frame_run], f[frame_run], k[frame_run],
+                             None if r2_off is None else r2_off[frame_run])
         out = net.from_features(net.frame_features(moved)[where])
         return out, net.standardise(self._joints(joints_m[idx], c[run], s[run], f[run], k[run]))
 

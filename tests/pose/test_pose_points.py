@@ -256,3 +256,23 @@ def test_a_crafted_point_model_file_is_refused(toy, tmp_path):
         torch.save(d, bad)
         with pytest.raises(CheckpointError, match=match):
             load_checkpoint(bad)
+
+
+def test_r2_dropout_empties_exactly_the_r2_slots_of_the_chosen_frames(toy):
+    ds = toy(16)
+    enc = PointEncoder().fit(ds)
+    x = torch.from_numpy(enc.encode(ds))
+    x[:, :5, 5] = 1.0  # the first five points of every frame stand for R-2's
+    cfg = TrainConfig(model="points", augment_drop_r2=0.5, progress=False)
+    aug = _PointAugment(cfg, enc, torch.Generator().manual_seed(0), "cpu")
+    off = aug._draw_r2_off(len(ds))
+    assert off.any() and (~off).any()
+    one = torch.ones(len(ds))
+    xa = aug._points(x, one, torch.zeros(len(ds)), torch.zeros(len(ds), dtype=torch.bool), one, off)
+    assert not xa[off][:, :5].any()  # every R-2 slot of a chosen frame is empty (validity 0 too)
+    torch.testing.assert_close(xa[off][:, 5:], x[off][:, 5:])  # its R-1 points untouched
+    torch.testing.assert_close(xa[~off], x[~off])  # the other frames untouched
+    assert _PointAugment(TrainConfig(model="points", progress=False), enc, torch.Generator(), "cpu") \
+        ._draw_r2_off(4) is None
+    with pytest.raises(Exception, match="augment_drop_r2"):
+        TrainConfig(model="points", augment_drop_r2=1.5)
