@@ -177,6 +177,21 @@ def _ring_offsets(size):
 
 
 @njit(cache=True)
+def _grid_cell(other, depth, size, ring_dr, ring_dc, occupied):
+    """The grid order's pixel for a point at normalised ``(other, depth)``: its own cell, else the nearest
+    free one on the rings (:func:`_ring_offsets`), marked occupied; ``row * size + col``, or -1 when none."""
+    r0 = min(int(other * size), size - 1)
+    c0 = min(int(depth * size), size - 1)
+    for k in range(ring_dr.size):
+        r = r0 + ring_dr[k]
+        c = c0 + ring_dc[k]
+        if r >= 0 and r < size and c >= 0 and c < size and not occupied[r, c]:
+            occupied[r, c] = True
+            return r * size + c
+    return -1
+
+
+@njit(cache=True)
 def _grid_place(depth, other, power, offsets, size, ring_dr, ring_dc, out):
     n_frames = offsets.size - 1
     occupied = np.zeros((size, size), np.bool_)
@@ -187,17 +202,12 @@ def _grid_place(depth, other, power, offsets, size, ring_dr, ring_dc, out):
         order = np.argsort(-power[s:e], kind="mergesort")
         for t in range(order.size):
             i = s + order[t]
-            r0 = min(int(other[i] * size), size - 1)
-            c0 = min(int(depth[i] * size), size - 1)
-            for k in range(ring_dr.size):
-                r = r0 + ring_dr[k]
-                c = c0 + ring_dc[k]
-                if r >= 0 and r < size and c >= 0 and c < size and not occupied[r, c]:
-                    occupied[r, c] = True
-                    out[f, 0, r, c] = depth[i]
-                    out[f, 1, r, c] = other[i]
-                    out[f, 2, r, c] = power[i]
-                    break
+            cell = _grid_cell(other[i], depth[i], size, ring_dr, ring_dc, occupied)
+            if cell >= 0:
+                r, c = cell // size, cell % size
+                out[f, 0, r, c] = depth[i]
+                out[f, 1, r, c] = other[i]
+                out[f, 2, r, c] = power[i]
 
 
 #: Codes of :data:`ORDERS` in the numba kernels.
@@ -248,17 +258,12 @@ def _image_frame(pts, s, n, col_other, col_third, lo, hi, span, size, order, rin
         occupied = np.zeros((size, size), np.bool_)
         for t in range(sel.size):
             i = sel[rank[t]]
-            r0 = min(int(o[i] * size), size - 1)
-            c0 = min(int(d[i] * size), size - 1)
-            for k in range(ring_dr.size):
-                r = r0 + ring_dr[k]
-                c = c0 + ring_dc[k]
-                if r >= 0 and r < size and c >= 0 and c < size and not occupied[r, c]:
-                    occupied[r, c] = True
-                    out[f, branch, 0, r, c] = d[i]
-                    out[f, branch, 1, r, c] = o[i]
-                    out[f, branch, 2, r, c] = p[i]
-                    break
+            cell = _grid_cell(o[i], d[i], size, ring_dr, ring_dc, occupied)
+            if cell >= 0:
+                r, c = cell // size, cell % size
+                out[f, branch, 0, r, c] = d[i]
+                out[f, branch, 1, r, c] = o[i]
+                out[f, branch, 2, r, c] = p[i]
         return
     for t in range(sel.size):
         i = sel[rank[t]]
