@@ -165,8 +165,12 @@ def make_source(args):
                    for R, r in (("R-1", "r1"), ("R-2", "r2"))}, cfg)
 
 
-def pick_backend(args, model, log=print):
-    """``(name, predict, table)``: the backend asked for, or the fastest within tolerance (a quick check)."""
+def pick_backend(args, model, device="cpu", log=print):
+    """``(name, predict, table)``: the backend asked for, or the fastest within tolerance (a quick check).
+
+    On a GPU (``device`` not ``"cpu"``) ``auto`` is the eager network there; a named CPU-only backend is
+    refused by :func:`pose.inference.build_backend`.
+    """
     import numpy as np
 
     from fmcw.errors import ParameterError
@@ -174,17 +178,16 @@ def pick_backend(args, model, log=print):
     from .inference import backend_from_bench, build_backend, choose_backend, compare_backends
 
     shape = model.encoder.input_shape
-    device = getattr(args, "device_resolved", "cpu")
-    if device != "cpu":  # a GPU: the eager network there (the other backends are CPU builds)
-        if args.backend not in ("auto", "eager") or args.backend_from:
-            raise ParameterError(f"--device {args.device} runs the network on {device}, where only the eager "
-                                 f"backend runs; drop --backend/--backend-from or use --device cpu")
-        return "eager", build_backend("eager", model.net, shape, device=device), None
     if args.backend_from:
+        if device != "cpu":
+            raise ParameterError(f"--backend-from {args.backend_from}: a bench result chooses among CPU backends; "
+                                 f"on {device} only the eager backend runs (drop --backend-from or use --device cpu)")
         name = backend_from_bench(args.backend_from)
         return name, build_backend(name, model.net, shape), None
     if args.backend != "auto":
-        return args.backend, build_backend(args.backend, model.net, shape), None
+        return args.backend, build_backend(args.backend, model.net, shape, device=device), None
+    if device != "cpu":  # the other backends are CPU builds: nothing to compare
+        return "eager", build_backend("eager", model.net, shape, device=device), None
     rng = np.random.default_rng(0)
     x = (rng.random((16, *shape)) * (rng.random((16, *shape)) < 0.3)).astype(np.float32)
     table = compare_backends(model.net, x, repeat=20)
@@ -316,13 +319,13 @@ def _handler(args) -> int:
         check_single_frame_model(model, f"--model {args.model}")
     from pose.device import resolve_device
 
-    args.device_resolved = resolve_device(args.device)
-    name, predict, table = pick_backend(args, model)
+    device = resolve_device(args.device)
+    name, predict, table = pick_backend(args, model, device)
     if table:
         log("backends (batch 1, one thread): " + ", ".join(
             f"{k} {v['median_ms']:.2f} ms ({v['mean_abs_diff_cm']:.3f} cm)" if not v.get("error") else f"{k} n/a"
             for k, v in table.items()))
-    log(f"backend: {name}" + ("" if args.device_resolved == "cpu" else f" on {args.device_resolved}"))
+    log(f"backend: {name}" + ("" if device == "cpu" else f" on {device}"))
     source = make_source(args)
     recorder = Recorder(args.record, source) if args.record else None
     if args.rerun:
@@ -370,7 +373,7 @@ def _handler(args) -> int:
                 signal.signal(signal.SIGTERM, previous)
     m = session.metrics()
     m["backend"] = name
-    m["device"] = args.device_resolved
+    m["device"] = device
     if table:
         m["backends"] = table
     if args.json:
