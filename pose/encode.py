@@ -210,6 +210,9 @@ def _grid_place(depth, other, power, offsets, size, ring_dr, ring_dc, out):
                 out[f, 2, r, c] = power[i]
 
 
+#: Point-set feature columns (:class:`PointEncoder`): the R-2 flag and the filled-slot flag (the last).
+_RADAR_FEATURE, _VALID_FEATURE = 5, 6
+
 #: Codes of :data:`ORDERS` in the numba kernels.
 _ORDER_CODE = {"depth": 0, "power": 1, "grid": 2}
 
@@ -325,8 +328,8 @@ def _encode_frame_points(p_a, p_b, two, centre, scale, bounds, out, clipped):
         if keep:
             for j in range(3):
                 out[0, slot, j] = (pts[i, j] - centre[j]) / scale[0]
-            out[0, slot, 5] = np.float32(0.0) if rank < n_a else np.float32(1.0)
-            out[0, slot, 6] = 1.0
+            out[0, slot, _RADAR_FEATURE] = np.float32(0.0) if rank < n_a else np.float32(1.0)
+            out[0, slot, _VALID_FEATURE] = 1.0
             kept += 1
     return kept
 
@@ -876,6 +879,8 @@ class PointEncoder:
 
     kind = "point-set"
     N_FEATURES = 7
+    #: Feature columns: 1 for a point of R-2, and 1 for a filled slot (0 in an empty one).
+    RADAR_FEATURE, VALID_FEATURE = _RADAR_FEATURE, _VALID_FEATURE
     _KEYS = ("x_m", "y_m", "z_m", "velocity_mps", "power_db")
 
     def __post_init__(self):
@@ -922,8 +927,8 @@ class PointEncoder:
         clipped = {}
         for j, (k, c) in enumerate((("velocity_mps", _V), ("power_db", _P))):
             feats[:, 3 + j], clipped[k] = normalise(pts[:, c], *self.bounds[k])
-        feats[:, 5] = radar
-        feats[:, 6] = 1.0
+        feats[:, self.RADAR_FEATURE] = radar
+        feats[:, self.VALID_FEATURE] = 1.0
         keep, frame, slot = point_slots(cloud.offsets, self.max_points)
         out = np.zeros((len(cloud), self.max_points, self.N_FEATURES), np.float32)
         out[frame, slot] = feats[keep]

@@ -472,8 +472,8 @@ class _PointAugment:
     def _points(self, x, c, s, f, k, r2_off=None):
         """Frames ``(m, P, F)`` moved by per-frame ``c, s, f, k``; points dropped (R-2's all, where ``r2_off``)."""
         x = x.clone()
-        if r2_off is not None:  # column 5 is the R-2 flag (pose.encode.PointEncoder): its slots become empty
-            x = x * ~(r2_off[:, None] & (x[..., 5] > 0.5))[..., None]
+        if r2_off is not None:  # the R-2 points' slots become empty
+            x = x * ~(r2_off[:, None] & (x[..., PointEncoder.RADAR_FEATURE] > 0.5))[..., None]
         px = torch.where(f[:, None], -x[..., 0], x[..., 0])
         py = x[..., 1]
         x[..., 0], x[..., 1] = c[:, None] * px - s[:, None] * py, s[:, None] * px + c[:, None] * py
