@@ -42,6 +42,7 @@ clutter removal and detection-matrix accumulation.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import time
@@ -90,16 +91,25 @@ WISDOM_ENV = "FMCW_FFTW_WISDOM"
 def fftw_wisdom_path():
     """The chain's FFTW wisdom file, one per machine and FFTW build, in the download cache (None: turned off).
 
-    ``$FMCW_CACHE/fftw/wisdom-<machine>-<cpu>-<pyfftw version>.json`` (:func:`fmcw.datasets.cache_root`):
-    a plan measured on one CPU is reused on that CPU only. See :mod:`fmcw.dsp.batched_fft` for why.
+    ``$FMCW_CACHE/fftw/wisdom-<machine>-<tag>.json`` (:func:`fmcw.datasets.cache_root`; the tag hashes
+    the CPU model and the pyfftw version): a plan measured on one CPU is reused on that CPU only. See
+    :mod:`fmcw.dsp.batched_fft` for why.
     """
-    import hashlib
     import os
     import platform
 
     if os.environ.get(WISDOM_ENV, "1") == "0":
         return None
     from .datasets import cache_root
+
+    return cache_root() / "fftw" / f"wisdom-{platform.machine()}-{_machine_tag()}.json"
+
+
+@functools.lru_cache(maxsize=1)
+def _machine_tag() -> str:
+    """12 hex digits of this machine's CPU model and pyfftw version (read once a process, not per chain)."""
+    import hashlib
+    import platform
 
     cpu = platform.processor() or ""
     try:
@@ -113,8 +123,7 @@ def fftw_wisdom_path():
         fftw = version("pyfftw")
     except Exception:  # noqa: BLE001 - no pyfftw metadata: the file name just says so
         fftw = "unknown"
-    tag = hashlib.sha256(f"{platform.machine()}|{cpu}|{fftw}".encode()).hexdigest()[:12]
-    return cache_root() / "fftw" / f"wisdom-{platform.machine()}-{tag}.json"
+    return hashlib.sha256(f"{platform.machine()}|{cpu}|{fftw}".encode()).hexdigest()[:12]
 
 
 def default_cfar(direction: str, n_virtual: int) -> CfarParams:
