@@ -508,8 +508,9 @@ class _PointAugment:
         run = torch.arange(b, device=w.device) // self.chunk
         keys, where = torch.unique(run[:, None] * x.shape[0] + w, return_inverse=True)
         frame, frame_run = keys % x.shape[0], keys // x.shape[0]
-        c, s, f, k = self._draw(int(run[-1]) + 1)
-        r2_off = self._draw_r2_off(int(run[-1]) + 1)
+        n_runs = int(run[-1]) + 1
+        c, s, f, k = self._draw(n_runs)
+        r2_off = self._draw_r2_off(n_runs)
         moved = self._points(x[frame], c[frame_run], s[frame_run], f[frame_run], k[frame_run],
                              None if r2_off is None else r2_off[frame_run])
         out = net.from_features(net.frame_features(moved)[where])
