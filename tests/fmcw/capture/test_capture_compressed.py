@@ -24,6 +24,16 @@ def _frames(cfg, n, seed=0):
     return rng.normal(0, 200, (n,) + lay.shape).astype(np.int16)
 
 
+def _one_frame_blocks(path, cfg, n):
+    """``n`` random frames (:func:`_frames`) written to ``path``, one per block; returns them."""
+    frames = _frames(cfg, n)
+    layout = FrameLayout.from_config(cfg)
+    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
+        for f in frames:
+            w.write(layout.to_bytes(f))
+    return frames
+
+
 @pytest.mark.parametrize("planes", [True, False])
 @pytest.mark.parametrize("period,lag", [(0, 0), (256, 0), (7, 0), (0, 4), (256, 4), (7, 3)])
 @pytest.mark.parametrize("n_bytes", [0, 1, 2, 3, 4097, 65536])
@@ -110,11 +120,8 @@ def test_detected_by_content_not_name(tmp_path, small_cfg):
 
 def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch):
     _, cfg = small_cfg
-    frames = _frames(cfg, 6)
     path = tmp_path / "c.fmcwz"
-    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
-        for f in frames:
-            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    frames = _one_frame_blocks(path, cfg, 6)
     calls = []
     real = CompressedStream._decode
     monkeypatch.setattr(CompressedStream, "_decode", lambda self, k: calls.append(k) or real(self, k))
@@ -139,11 +146,8 @@ def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch
 
 def test_a_reader_that_keeps_jumping_gets_nothing_read_ahead(tmp_path, small_cfg, monkeypatch):
     _, cfg = small_cfg
-    frames = _frames(cfg, 16)
     path = tmp_path / "c.fmcwz"
-    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
-        for f in frames:
-            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    frames = _one_frame_blocks(path, cfg, 16)
     calls = []
     real = CompressedStream._decode
     monkeypatch.setattr(CompressedStream, "_decode", lambda self, k: calls.append(k) or real(self, k))
@@ -157,11 +161,8 @@ def test_blocks_read_in_order_are_decoded_on_the_read_ahead_thread(tmp_path, sma
     import threading
 
     _, cfg = small_cfg
-    frames = _frames(cfg, 6)
     path = tmp_path / "c.fmcwz"
-    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
-        for f in frames:
-            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    frames = _one_frame_blocks(path, cfg, 6)
     where = {}
     real = CompressedStream._decode
     monkeypatch.setattr(CompressedStream, "_decode",
@@ -240,11 +241,8 @@ def test_corrupt_payload_is_reported_with_its_frames_and_others_read(compressed6
 
 def test_truncated_file_reports_the_last_block(tmp_path, small_cfg, capsys):
     cfg_path, cfg = small_cfg
-    frames = _frames(cfg, 3)
     path = tmp_path / "c.fmcwz"
-    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
-        for f in frames:
-            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    frames = _one_frame_blocks(path, cfg, 3)
     data = path.read_bytes()
     path.write_bytes(data[:-100])
     with open_capture(path, cfg) as cap:
@@ -259,11 +257,8 @@ def test_truncated_file_reports_the_last_block(tmp_path, small_cfg, capsys):
 
 def test_damaged_header_is_skipped_to_the_next_block(tmp_path, small_cfg):
     _, cfg = small_cfg
-    frames = _frames(cfg, 4)
     path = tmp_path / "c.fmcwz"
-    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
-        for f in frames:
-            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    frames = _one_frame_blocks(path, cfg, 4)
     offs = _block_offsets(path)
     data = bytearray(path.read_bytes())
     data[offs[1] + 9] ^= 0xFF  # block 1's raw size: its header CRC no longer matches
@@ -446,9 +441,7 @@ def test_a_forged_block_number_is_not_believed(tmp_path, small_cfg):
     """A damaged header followed by a valid-looking header numbered 2**31: no 2**31 blocks are assumed."""
     _, cfg = small_cfg
     path = tmp_path / "c.fmcwz"
-    with CompressedWriter(path, cfg.frame_bytes, block_frames=1) as w:
-        for f in _frames(cfg, 3):
-            w.write(FrameLayout.from_config(cfg).to_bytes(f))
+    _one_frame_blocks(path, cfg, 3)
     data = bytearray(path.read_bytes())
     offs = _block_offsets(path)
     head = bytearray(data[offs[2]:offs[2] + 36])
