@@ -118,13 +118,19 @@ def test_detected_by_content_not_name(tmp_path, small_cfg):
         assert np.array_equal(cap[0:3], frames)
 
 
+def _spy_on_decode(monkeypatch) -> list:
+    """The block numbers every compressed reader decodes from now on, in order (the decoding still happens)."""
+    calls = []
+    real = CompressedStream._decode
+    monkeypatch.setattr(CompressedStream, "_decode", lambda self, k: calls.append(k) or real(self, k))
+    return calls
+
+
 def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch):
     _, cfg = small_cfg
     path = tmp_path / "c.fmcwz"
     frames = _one_frame_blocks(path, cfg, 6)
-    calls = []
-    real = CompressedStream._decode
-    monkeypatch.setattr(CompressedStream, "_decode", lambda self, k: calls.append(k) or real(self, k))
+    calls = _spy_on_decode(monkeypatch)
     with open_capture(path, cfg, format="compressed") as cap:
         assert np.array_equal(cap[1], frames[1])
     assert set(calls) <= set(range(1, 2 + READ_AHEAD_BLOCKS)) and calls[0] == 1  # its block, the next ones ahead
@@ -136,6 +142,7 @@ def test_reading_frame_k_decodes_only_its_block(tmp_path, small_cfg, monkeypatch
     import threading
 
     threads = {}
+    real = CompressedStream._decode  # the spy above, which still decodes
     monkeypatch.setattr(CompressedStream, "_decode",
                         lambda self, k: threads.setdefault(k, threading.current_thread().name) and real(self, k))
     with open_capture(path, cfg, format="compressed") as cap:  # a second pass: read ahead again at once
@@ -148,9 +155,7 @@ def test_a_reader_that_keeps_jumping_gets_nothing_read_ahead(tmp_path, small_cfg
     _, cfg = small_cfg
     path = tmp_path / "c.fmcwz"
     frames = _one_frame_blocks(path, cfg, 16)
-    calls = []
-    real = CompressedStream._decode
-    monkeypatch.setattr(CompressedStream, "_decode", lambda self, k: calls.append(k) or real(self, k))
+    calls = _spy_on_decode(monkeypatch)
     with open_capture(path, cfg, format="compressed") as cap:  # every fourth frame
         for k in (0, 4, 8, 12):
             assert np.array_equal(cap[k], frames[k])
