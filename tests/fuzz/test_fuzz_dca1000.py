@@ -26,7 +26,7 @@ LOCAL = "127.0.0.1"
 
 # One child: the card's packets interleaved with each attack; prints one JSON verdict per attack.
 _ATTACKS = r"""
-import json, resource, socket, sys, tempfile, time
+import json, socket, sys, tempfile, time
 from pathlib import Path
 import numpy as np
 from hw.dca1000 import DataReceiver, encode_data_header
@@ -34,6 +34,12 @@ from hw.dca1000 import DataReceiver, encode_data_header
 L = "127.0.0.1"
 P = 1456
 stream = np.random.default_rng(1).integers(0, 256, 8 * P, dtype=np.uint8).tobytes()
+
+def peak_rss_mib():
+    # VmHWM belongs to this process's own memory map. ru_maxrss does not: after fork and exec it keeps the
+    # parent's high-water mark, so a child of a 1 GiB pytest process would report 1 GiB whatever it did.
+    with open("/proc/self/status") as status:
+        return next(int(line.split()[1]) for line in status if line.startswith("VmHWM:")) / 1024
 
 def jumps(card, other):      # three 11-byte datagrams, sequence numbers 2**24 apart, from the card's address
     return [(card, encode_data_header(k << 24, k) + b"j") for k in (1, 2, 3)]
@@ -63,7 +69,7 @@ for attack in (jumps, offset, spoofer, small):
     files = sorted(tmp.iterdir())
     print(json.dumps({
         "attack": attack.__name__, "hostile": len(hostile), "wall_s": time.monotonic() - t0,
-        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "peak_rss_mib": peak_rss_mib(),
         "files": [f.name for f in files], "apparent_bytes": sum(f.stat().st_size for f in files),
         "same_data": (tmp / "adc_data.bin").read_bytes() == stream, "stats": stats.as_dict()}), flush=True)
 """
