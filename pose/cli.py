@@ -22,7 +22,8 @@ _PRESETS = ("paper",)
 #: its batch size and epoch count were not found in the text available here, so the toolkit's are kept
 #: (batch 64, 30 epochs) and early stopping is off (patience = epochs), as a fixed-epoch Keras fit.
 _PAPER = {"model": "mmpose", "order": "depth", "third": "power", "target_scaling": "unit", "batch_size": 64,
-          "lr": 1e-3, "weight_decay": 0.0, "epochs": 30, "optimizer": "adam", "schedule": "constant"}
+          "lr": 1e-3, "weight_decay": 0.0, "epochs": 30, "optimizer": "adam", "schedule": "constant",
+          "bone_weight": 0.0}
 _ORDERS = ("depth", "power", "grid")
 _THIRDS = ("power", "constant", "density", "cross")
 _SPLIT_CHOICES = ("time", "subject", "sequence")
@@ -192,6 +193,9 @@ def register(sub) -> None:
                    help="temporal model: window-wide causal temporal convolution or a GRU (default conv)")
     model.add_argument("--max-points", type=int, default=None, metavar="N",
                        help="point-set model: points kept a frame, evenly spaced when there are more (default 64)")
+    model.add_argument("--targets", default=None, choices=("absolute", "root"),
+                       help="point-set model: predict every joint's position, or the root joint's (SpineBase) and "
+                            "the other joints' offsets from it (default absolute)")
     model.add_argument("--preset", default=None, choices=_PRESETS,
                    help="paper: the mm-Pose paper's network and input (mmpose, depth order, power channel, "
                         "targets scaled to [0, 1] per axis, Adam 1e-3 on MSE, batch 64, 30 epochs, no early "
@@ -219,6 +223,9 @@ def register(sub) -> None:
     training.add_argument("--augment-drop-r2", type=float, default=None, metavar="P",
                           help="point-set model: with probability P a training frame loses all its R-2 points, as "
                                "for a person outside R-2's field of view (default 0: off)")
+    training.add_argument("--bone-weight", type=float, default=None, metavar="W",
+                          help="add W times the mean squared bone-length error (in 10 cm units) to the training loss "
+                               "(default 0: off)")
     training.add_argument("--optimizer", default=None, choices=("adam", "adamw"),
                           help="adam (weight decay as an L2 gradient term) or adamw (decoupled; default adam)")
     training.add_argument("--schedule", default=None, choices=("constant", "plateau"),
@@ -305,7 +312,7 @@ def register(sub) -> None:
 _TEMPORAL_OPTIONS = ("window", "pool", "temporal", "newest_features", "chunk_frames")
 #: Options of ``pose train`` that only the point-set model reads (``--window`` and ``--chunk-frames`` too).
 _POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop", "augment_scale",
-                  "augment_drop_r2")
+                  "augment_drop_r2", "targets")
 #: Options that the temporal and the point-set models share.
 _WINDOW_OPTIONS = ("window", "chunk_frames")
 
@@ -317,7 +324,7 @@ def _train_settings(args) -> dict:
 
     given = {"model": args.model, "order": args.order, "third": args.third, "batch_size": args.batch_size,
              "lr": args.lr, "weight_decay": args.weight_decay, "epochs": args.epochs, "patience": args.patience,
-             "optimizer": args.optimizer, "schedule": args.schedule}
+             "optimizer": args.optimizer, "schedule": args.schedule, "bone_weight": args.bone_weight}
     out = {"model": DEFAULT_MODEL, "order": "grid", "third": "power", "batch_size": 64, "lr": 1e-3,
            "weight_decay": 0.0, "epochs": 30, "target_scaling": "standard", "optimizer": "adam"}
     if args.preset == "paper":

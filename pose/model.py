@@ -54,6 +54,7 @@ __all__ = [
     "PointNet",
     "PointNetConfig",
     "TEMPORAL_KINDS",
+    "TARGET_KINDS",
     "MODELS",
     "build_model",
     "model_kind",
@@ -61,25 +62,59 @@ __all__ = [
 ]
 
 
-class _TargetAffine(nn.Module):
-    """Common part: standardised output -> metres."""
+#: What a network's outputs stand for, before standardisation (``PointNetConfig.targets``): every joint's
+#: position, or the root joint's (SpineBase, joint 0) and every other joint's offset from it.
+TARGET_KINDS = ("absolute", "root")
+#: The root joint of ``targets="root"``: Kinect V2's SpineBase.
+ROOT_JOINT = 0
 
-    def _init_target(self, n_joints):
+
+class _TargetAffine(nn.Module):
+    """Common part: standardised output -> metres.
+
+    The targets are the joints (``targets = "absolute"``, every model) or,
+    for ``targets = "root"``, the root joint followed by every other joint
+    minus the root (:meth:`targets_of`); either is standardised per
+    coordinate by the buffers ``target_mean`` and ``target_scale``.
+    """
+
+    targets = "absolute"
+
+    def _init_target(self, n_joints, targets: str = "absolute"):
+        if targets not in TARGET_KINDS:
+            raise ParameterError(f"targets = {targets!r} is unknown; allowed: {TARGET_KINDS}")
+        self.targets = targets
         self.register_buffer("target_mean", torch.zeros(n_joints * 3))
         self.register_buffer("target_scale", torch.ones(n_joints * 3))
 
     def set_target_stats(self, mean, scale) -> None:
-        """Set the affine map from standardised outputs to metres (``(n_joints, 3)`` each)."""
+        """Set the affine map from standardised outputs to targets in metres (``(n_joints, 3)`` each)."""
         self.target_mean.copy_(torch.as_tensor(mean, dtype=torch.float32).reshape(-1))
         self.target_scale.copy_(torch.as_tensor(scale, dtype=torch.float32).reshape(-1))
 
+    def targets_of(self, joints_m: torch.Tensor) -> torch.Tensor:
+        """``(B, J, 3)`` joints in metres -> ``(B, J, 3)`` targets in metres (the joints, or root and offsets)."""
+        if self.targets == "absolute":
+            return joints_m
+        root = joints_m[:, ROOT_JOINT:ROOT_JOINT + 1]
+        rel = joints_m - root
+        return torch.cat([rel[:, :ROOT_JOINT], root, rel[:, ROOT_JOINT + 1:]], dim=1)
+
     def standardise(self, joints_m: torch.Tensor) -> torch.Tensor:
         """``(B, J, 3)`` metres -> ``(B, J*3)`` standardised targets."""
-        return (joints_m.reshape(joints_m.shape[0], -1) - self.target_mean) / self.target_scale
+        t = self.targets_of(joints_m.reshape(joints_m.shape[0], -1, 3))
+        return (t.reshape(t.shape[0], -1) - self.target_mean) / self.target_scale
+
+    def to_metres(self, z: torch.Tensor) -> torch.Tensor:
+        """``(B, J*3)`` standardised outputs -> ``(B, J, 3)`` joints in metres (the inverse of :meth:`standardise`)."""
+        t = (z * self.target_scale + self.target_mean).reshape(z.shape[0], -1, 3)
+        if self.targets == "absolute":
+            return t
+        root = t[:, ROOT_JOINT:ROOT_JOINT + 1]
+        return torch.cat([t[:, :ROOT_JOINT] + root, root, t[:, ROOT_JOINT + 1:] + root], dim=1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        z = self.forward_standardised(x)
-        return (z * self.target_scale + self.target_mean).reshape(z.shape[0], -1, 3)
+        return self.to_metres(self.forward_standardised(x))
 
 
 @dataclass
@@ -338,8 +373,7 @@ class WindowNet(_TargetAffine):
 
     def forward_windows(self, frames: torch.Tensor, windows: torch.Tensor) -> torch.Tensor:
         """Joints in metres ``(B, 25, 3)`` for ``windows`` of ``frames`` (see :meth:`forward_frames`)."""
-        z = self.forward_frames(frames, windows)
-        return (z * self.target_scale + self.target_mean).reshape(z.shape[0], -1, 3)
+        return self.to_metres(self.forward_frames(frames, windows))
 
 
 class TemporalNet(WindowNet):
@@ -431,7 +465,9 @@ class PointNetConfig:
     dropout) and the linear ``25 x 3`` output. A frame's features do not
     depend on its age, so a rolling window computes only the new frame's
     (:class:`TemporalPredictor`): the cost per new frame does not grow with
-    the window.
+    the window. ``targets``: what the output stands for (:data:`TARGET_KINDS`):
+    every joint's position, or the root joint's and the other joints' offsets
+    from it (each standardised over the training set).
     """
 
     window: int = 1
@@ -443,8 +479,11 @@ class PointNetConfig:
     hidden: tuple = (256, 128)
     mlp_dropout: float = 0.1
     n_joints: int = N_JOINTS
+    targets: str = "absolute"
 
     def __post_init__(self):
+        if self.targets not in TARGET_KINDS:
+            raise ParameterError(f"targets = {self.targets!r} is unknown; allowed: {TARGET_KINDS}")
         for name in ("window", "max_points", "in_features", "frame_features", "temporal_hidden"):
             if int(getattr(self, name)) < 1:
                 raise ParameterError(f"{name} = {getattr(self, name)!r} must be >= 1")
@@ -489,7 +528,7 @@ class PointNet(WindowNet):
             n_in = int(width)
         layers.append(nn.Linear(n_in, cfg.n_joints * 3))
         self.head = nn.Sequential(*layers)
-        self._init_target(cfg.n_joints)
+        self._init_target(cfg.n_joints, cfg.targets)
 
     @property
     def reads_windows(self) -> bool:
@@ -583,8 +622,7 @@ class TemporalPredictor:
             self._feats = torch.cat([self._feats[1:], f[None]])
         self._size = min(self._size + 1, self.window)
         z = self._window_fn(self._feats[None])
-        out = (z * self.net.target_scale + self.net.target_mean).reshape(-1, 3)
-        return out.cpu().numpy().astype(np.float32)
+        return self.net.to_metres(z)[0].cpu().numpy().astype(np.float32)
 
     def step_clouds(self, cloud_xy, cloud_xz=None) -> np.ndarray:
         """Encode one frame's cloud(s) (``(n, 5)`` arrays, :data:`pose.data.CLOUD_COLUMNS`) and :meth:`step`."""

@@ -29,10 +29,11 @@ from .encode import ImageEncoder, MarsEncoder, PointEncoder
 from .device import resolve_device
 from .errors import ParameterError
 from .data.windows import time_order, window_indices
-from .model import MODELS, TEMPORAL_KINDS, TemporalConfig, build_model, model_kind
-from .skeleton import LEFT_JOINTS, RIGHT_JOINTS
+from .model import MODELS, TARGET_KINDS, TEMPORAL_KINDS, TemporalConfig, build_model, model_kind
+from .skeleton import BONES, LEFT_JOINTS, RIGHT_JOINTS
 
-__all__ = ["TrainConfig", "train_model", "encoder_for", "training_provenance", "target_stats", "TARGET_SCALINGS"]
+__all__ = ["TrainConfig", "train_model", "encoder_for", "training_provenance", "target_stats", "bone_length_loss",
+           "TARGET_SCALINGS"]
 
 #: How targets are normalised for the loss (see :class:`TrainConfig`).
 TARGET_SCALINGS = ("standard", "unit")
@@ -46,6 +47,9 @@ DEFAULT_MODEL = "points"
 #: rate halved on plateaus, which needs the longer patience; pose/RESULTS_NLP.md); the others'.
 MODEL_DEFAULTS = {"points": {"schedule": "plateau", "patience": 10}}
 OTHER_MODEL_DEFAULTS = {"schedule": "constant", "patience": 6}
+#: Length unit of the bone-length term of the loss (:class:`TrainConfig` ``bone_weight``): its squared errors
+#: are in this unit, near the spread of a joint's coordinate, so that a weight of 1 weighs it like the MSE.
+BONE_LOSS_UNIT_M = 0.1
 
 
 @dataclass
@@ -150,6 +154,15 @@ class TrainConfig:
         ``[1 - a, 1 + a]``, anew every batch (a window's frames by one
         factor): a taller or shorter person, nearer or farther from the box's
         centre. 0: off.
+    targets : {"absolute", "root"}
+        Point-set model: what the output stands for: every joint's
+        position, or the root joint's (SpineBase) and every other joint's
+        offset from it (:data:`pose.model.TARGET_KINDS`), standardised either way.
+    bone_weight : float
+        Weight of a bone-length term added to the training loss: the mean
+        over the 24 bones of the squared difference between the predicted
+        and the true bone length, in units of :data:`BONE_LOSS_UNIT_M`. 0: off.
+        The validation loss (early stopping, the kept epoch) stays the MSE.
     augment_shift_m : float
         Translation augmentation: every epoch each training frame (its
         clouds and skeleton together) is moved by a fresh uniform random
@@ -189,6 +202,8 @@ class TrainConfig:
     augment_drop: float = 0.0
     augment_scale: float = 0.0
     augment_drop_r2: float = 0.0
+    targets: str = "absolute"
+    bone_weight: float = 0.0
 
     def __post_init__(self):
         if self.window is None:  # the model's own default
@@ -206,6 +221,13 @@ class TrainConfig:
             raise ParameterError(f"optimizer = {self.optimizer!r} is unknown; allowed: {OPTIMIZERS}")
         if self.schedule not in SCHEDULES:
             raise ParameterError(f"schedule = {self.schedule!r} is unknown; allowed: {SCHEDULES}")
+        if self.targets not in TARGET_KINDS:
+            raise ParameterError(f"targets = {self.targets!r} is unknown; allowed: {TARGET_KINDS}")
+        if self.targets != "absolute" and self.model != "points":
+            raise ParameterError(f"targets = {self.targets!r} is for the point-set model (model='points'); "
+                                 f"this trains {self.model!r}")
+        if not (0.0 <= float(self.bone_weight) < 1e3):
+            raise ParameterError(f"bone_weight = {self.bone_weight!r} is outside the allowed range [0, 1000)")
         if not (0.0 <= float(self.augment_drop) < 1.0):
             raise ParameterError(f"augment_drop = {self.augment_drop!r} is outside the allowed range [0, 1)")
         if not (0.0 <= float(self.augment_drop_r2) <= 1.0):
@@ -352,6 +374,20 @@ def target_stats(joints_m: np.ndarray, scaling: str = "standard"):
     raise ParameterError(f"target_scaling = {scaling!r} is unknown; allowed: {TARGET_SCALINGS}")
 
 
+def bone_length_loss(pred_m: torch.Tensor, true_m: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch and :data:`pose.skeleton.BONES` of the squared bone-length error, in :data:`BONE_LOSS_UNIT_M`.
+
+    ``pred_m`` and ``true_m`` are ``(B, 25, 3)`` joints in metres.
+    """
+    a, b = _BONE_ENDS
+    pred = (pred_m[:, a] - pred_m[:, b]).norm(dim=-1)
+    true = (true_m[:, a] - true_m[:, b]).norm(dim=-1)
+    return (((pred - true) / BONE_LOSS_UNIT_M) ** 2).mean()
+
+
+_BONE_ENDS = tuple(torch.tensor(ends) for ends in zip(*BONES))
+
+
 def _temporal_batches(order: np.ndarray, chunk: int, batch_size: int, gen: torch.Generator):
     """Index batches of consecutive-frame chunks: a random phase, chunks shuffled, ``batch_size // chunk`` a batch."""
     n = order.size
@@ -381,7 +417,7 @@ def _evaluate_loss(net, x, y_std, batch_size, windows=None):
         yb = y_std[s : s + batch_size]
         out = _forward(net, x, torch.arange(s, s + yb.shape[0], device=x.device), windows)
         total += float(((out - yb) ** 2).sum())
-        abs_err += float(((out - yb).abs() * net.target_scale).sum())
+        abs_err += float((net.to_metres(out) - net.to_metres(yb)).abs().sum())
         n += yb.numel()
     return total / max(n, 1), 100.0 * abs_err / max(n, 1)
 
@@ -543,14 +579,16 @@ def _train(train, val, cfg, model_config, log, init=None):
         encoder = init.encoder
     else:
         mean_pose = train.joints_m.mean(axis=0).astype(np.float32)
-        offset, scale = target_stats(train.joints_m, cfg.target_scaling)
         if cfg.model == "temporal" and model_config is None:
             model_config = TemporalConfig(window=int(cfg.window), temporal=cfg.temporal, image_size=cfg.image_size,
                                           pool=int(cfg.pool), newest_features=int(cfg.newest_features))
         if cfg.model == "points" and (model_config is None or isinstance(model_config, dict)):
-            model_config = {"window": int(cfg.window), "max_points": int(cfg.max_points), **(model_config or {})}
+            model_config = {"window": int(cfg.window), "max_points": int(cfg.max_points), "targets": cfg.targets,
+                            **(model_config or {})}
         net = build_model(cfg.model, model_config)
-        net.set_target_stats(offset, scale)
+        with torch.no_grad():
+            targets_m = net.targets_of(torch.from_numpy(np.asarray(train.joints_m, np.float32))).numpy()
+        net.set_target_stats(*target_stats(targets_m, cfg.target_scaling))
         encoder = encoder_for(cfg)
     temporal = bool(getattr(net, "reads_windows", False))
     info = {
@@ -654,6 +692,8 @@ def _train(train, val, cfg, model_config, log, init=None):
             else:
                 out, target = _forward(net, x_train, idx, w_train), y_train[idx]
             loss = torch.nn.functional.mse_loss(out, target)
+            if cfg.bone_weight:
+                loss = loss + float(cfg.bone_weight) * bone_length_loss(net.to_metres(out), net.to_metres(target))
             loss.backward()
             opt.step()
             total += float(loss.detach()) * idx.numel()

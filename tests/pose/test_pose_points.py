@@ -276,3 +276,70 @@ def test_r2_dropout_empties_exactly_the_r2_slots_of_the_chosen_frames(toy):
         ._draw_r2_off(4) is None
     with pytest.raises(Exception, match="augment_drop_r2"):
         TrainConfig(model="points", augment_drop_r2=1.5)
+
+
+def _skeletons(n, seed=0):
+    """``(n, 25, 3)`` random skeletons: one random template, moved about and perturbed joint by joint."""
+    rng = np.random.default_rng(seed)
+    template = rng.normal(0, 0.3, (1, 25, 3))
+    return (template + rng.normal(0, 0.3, (n, 1, 3)) + rng.normal(0, 0.05, (n, 25, 3))).astype(np.float32)
+
+
+def test_root_targets_are_the_root_and_offsets_from_it_and_map_back_to_the_joints():
+    joints = torch.from_numpy(_skeletons(6))
+    net = PointNet(PointNetConfig(targets="root", **TINY)).eval()
+    t = net.targets_of(joints)
+    torch.testing.assert_close(t[:, 0], joints[:, 0])  # SpineBase where it is
+    torch.testing.assert_close(t[:, 1:], joints[:, 1:] - joints[:, :1])  # the others from it
+    net.set_target_stats(t.mean(0), t.std(0))
+    torch.testing.assert_close(net.to_metres(net.standardise(joints)), joints, atol=1e-6, rtol=0)
+    absolute = PointNet(PointNetConfig(**TINY)).eval()
+    torch.testing.assert_close(absolute.targets_of(joints), joints)
+    with pytest.raises(Exception, match="targets = 'pelvis' is unknown"):
+        PointNetConfig(targets="pelvis")
+
+
+def test_bone_length_loss_is_zero_for_the_same_bones_and_grows_with_a_stretch():
+    from fmcw.skeleton import BONES
+    from pose.train import BONE_LOSS_UNIT_M, bone_length_loss
+
+    true = torch.from_numpy(_skeletons(4, seed=1))
+    moved = true + torch.tensor([0.3, -0.2, 0.1])  # moving the whole skeleton keeps every bone
+    assert float(bone_length_loss(moved, true)) == pytest.approx(0.0, abs=1e-10)
+    stretched = true[:, :1] + 1.2 * (true - true[:, :1])  # every bone 20 % longer
+    lengths = torch.stack([(true[:, a] - true[:, b]).norm(dim=-1) for a, b in BONES], 1)
+    expected = float(((0.2 * lengths / BONE_LOSS_UNIT_M) ** 2).mean())
+    assert float(bone_length_loss(stretched, true)) == pytest.approx(expected, rel=1e-5)
+
+
+def test_root_targets_and_bone_term_train_save_and_run_frame_by_frame(toy, tmp_path):
+    ds = toy(64)
+    cfg = TrainConfig(model="points", window=3, epochs=40, batch_size=8, lr=3e-3, seed=1, progress=False,
+                      targets="root", bone_weight=1.0)
+    m = train_model(ds.take(range(48)), ds.take(range(48, 64)), cfg, model_config=TINY)
+    assert m.net.targets == "root" and m.info["config"]["bone_weight"] == 1.0
+    err = pose_metrics(m.predict(ds), ds.joints_m)["mae_cm_mean"]
+    assert err < 0.5 * pose_metrics(m.baseline(len(ds)), ds.joints_m)["mae_cm_mean"]
+    save_checkpoint(tmp_path / "r.pt", m)
+    back = load_checkpoint(tmp_path / "r.pt")
+    assert back.net.targets == "root"
+    np.testing.assert_allclose(back.predict(ds), m.predict(ds), atol=1e-6)
+    live = TemporalPredictor(back)
+    c = ds.clouds
+    steps = [live.step_clouds(c.points[c.offsets[i]:c.offsets[i + 1]]) for i in range(5)]
+    np.testing.assert_allclose(np.array(steps), back.predict(ds.take(range(5))), atol=1e-5)
+
+
+def test_root_targets_are_refused_for_other_models(tmp_path, capsys, moving_recording):
+    with pytest.raises(Exception, match="targets = 'root' is for the point-set model"):
+        TrainConfig(model="mmpose", targets="root")
+    with pytest.raises(Exception, match="bone_weight"):
+        TrainConfig(bone_weight=-1.0)
+    rec = tmp_path / "rec.npz"
+    moving_recording(rec)
+    assert main(["pose", "train", "--data", str(rec), "--model", "mmpose", "--targets", "root",
+                 "-o", str(tmp_path / "x.pt")]) == 2
+    assert "--targets applies to --model points" in capsys.readouterr().err
+    assert main(["pose", "train", "--data", str(rec), "--preset", "paper", "--bone-weight", "1",
+                 "-o", str(tmp_path / "y.pt")]) == 2
+    assert "--bone-weight 1.0 conflicts with --preset paper" in capsys.readouterr().err
