@@ -704,6 +704,22 @@ class ReplaySource(Source):
         axes = ((prov or {}).get("mounting") or {}).get("axes", "world")
         return stream, axes == "world"
 
+    def stop(self) -> None:
+        super().stop()
+        self.close()
+
+    def close(self) -> None:
+        """Close the replayed captures (each once); the source replays nothing after it."""
+        captures = {id(obj): obj for stream in self._streams.values() for kind, _k, _t, obj in stream if kind == "adc"}
+        for cap in captures.values():
+            cap.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
     def _run(self, emit):
         pacer = Pacer(self.speed, self._stop, max_step_s=self.MAX_GAP_PERIODS * self.frame_period_s)
         merged = sorted(((t, radar, kind, k, obj) for radar, s in self._streams.items() for kind, k, t, obj in s),

@@ -65,6 +65,8 @@ def register(sub) -> None:
 
 def _add_engine_options(p, scheduler_help: str) -> None:
     """Where the tasks of an archive command run: ``--engine``, ``--scheduler``, ``--workers``, ``--quiet``."""
+    # fmcw.archive.ENGINES, written out: importing the engine would load the chain for every command's --help
+    # (tests/fmcw/archive/test_archive.py checks that the two agree)
     p.add_argument("--engine", choices=("dask", "serial"), default="dask",
                    help="dask (default): a local cluster or --scheduler; serial: the same tasks in this process")
     p.add_argument("--scheduler", metavar="ADDRESS", help=scheduler_help)

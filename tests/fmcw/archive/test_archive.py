@@ -334,3 +334,15 @@ def test_import_fmcw_without_dask_and_pyarrow():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "refused:" in r.stdout and "archive" in r.stdout
+
+
+def test_every_archive_command_offers_the_engines_the_engine_runs():
+    import argparse
+
+    from fmcw.archive.engine import ENGINES
+    from fmcw.cli.archive_cmd import _add_engine_options
+
+    p = argparse.ArgumentParser()
+    _add_engine_options(p, "address")
+    action = next(a for a in p._actions if a.dest == "engine")
+    assert tuple(action.choices) == ENGINES and action.default in ENGINES
