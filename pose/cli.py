@@ -193,6 +193,8 @@ def register(sub) -> None:
                    help="temporal model: window-wide causal temporal convolution or a GRU (default conv)")
     model.add_argument("--max-points", type=int, default=None, metavar="N",
                        help="point-set model: points kept a frame, evenly spaced when there are more (default 64)")
+    model.add_argument("--dropout", type=float, default=None, metavar="P",
+                       help="point-set model: dropout of its dense layers (default 0.1)")
     model.add_argument("--targets", default=None, choices=("absolute", "root"),
                        help="point-set model: predict every joint's position, or the root joint's (SpineBase) and "
                             "the other joints' offsets from it (default absolute)")
@@ -312,7 +314,7 @@ def register(sub) -> None:
 _TEMPORAL_OPTIONS = ("window", "pool", "temporal", "newest_features", "chunk_frames")
 #: Options of ``pose train`` that only the point-set model reads (``--window`` and ``--chunk-frames`` too).
 _POINT_OPTIONS = ("max_points", "augment_rotate_deg", "augment_mirror", "augment_drop", "augment_scale",
-                  "augment_drop_r2", "targets")
+                  "augment_drop_r2", "targets", "dropout")
 #: Options that the temporal and the point-set models share.
 _WINDOW_OPTIONS = ("window", "chunk_frames")
 

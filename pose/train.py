@@ -158,6 +158,9 @@ class TrainConfig:
         Point-set model: what the output stands for: every joint's
         position, or the root joint's (SpineBase) and every other joint's
         offset from it (:data:`pose.model.TARGET_KINDS`), standardised either way.
+    dropout : float or None
+        Point-set model: dropout of its dense layers (None: the model's
+        default, ``PointNetConfig.mlp_dropout``).
     bone_weight : float
         Weight of a bone-length term added to the training loss: the mean
         over the 24 bones of the squared difference between the predicted
@@ -204,6 +207,7 @@ class TrainConfig:
     augment_drop_r2: float = 0.0
     targets: str = "absolute"
     bone_weight: float = 0.0
+    dropout: float | None = None
 
     def __post_init__(self):
         if self.window is None:  # the model's own default
@@ -226,6 +230,10 @@ class TrainConfig:
         if self.targets != "absolute" and self.model != "points":
             raise ParameterError(f"targets = {self.targets!r} is for the point-set model (model='points'); "
                                  f"this trains {self.model!r}")
+        if self.dropout is not None and not (0.0 <= float(self.dropout) < 1.0):
+            raise ParameterError(f"dropout = {self.dropout!r} is outside the allowed range [0, 1)")
+        if self.dropout is not None and self.model != "points":
+            raise ParameterError(f"dropout is set for the point-set model (model='points'); this trains {self.model!r}")
         if not (0.0 <= float(self.bone_weight) < 1e3):
             raise ParameterError(f"bone_weight = {self.bone_weight!r} is outside the allowed range [0, 1000)")
         if not (0.0 <= float(self.augment_drop) < 1.0):
@@ -584,6 +592,7 @@ def _train(train, val, cfg, model_config, log, init=None):
                                           pool=int(cfg.pool), newest_features=int(cfg.newest_features))
         if cfg.model == "points" and (model_config is None or isinstance(model_config, dict)):
             model_config = {"window": int(cfg.window), "max_points": int(cfg.max_points), "targets": cfg.targets,
+                            **({} if cfg.dropout is None else {"mlp_dropout": float(cfg.dropout)}),
                             **(model_config or {})}
         net = build_model(cfg.model, model_config)
         with torch.no_grad():

@@ -248,6 +248,7 @@ def test_a_crafted_point_model_file_is_refused(toy, tmp_path):
     save_checkpoint(path, m)
     for edit, match in ((lambda d: d["model"]["config"].update(in_features=8), "in_features"),
                         (lambda d: d["model"]["config"].update(point_mlp=[]), "point_mlp"),
+                        (lambda d: d["model"]["config"].update(targets="pelvis"), "targets"),
                         (lambda d: d["encoder"].update(max_points=32), "max_points"),
                         (lambda d: d["encoder"]["bounds"].pop("z_m"), "z_m")):
         d = torch.load(path, weights_only=True)
@@ -335,6 +336,10 @@ def test_root_targets_are_refused_for_other_models(tmp_path, capsys, moving_reco
         TrainConfig(model="mmpose", targets="root")
     with pytest.raises(Exception, match="bone_weight"):
         TrainConfig(bone_weight=-1.0)
+    with pytest.raises(Exception, match="dropout is set for the point-set model"):
+        TrainConfig(model="mmpose", dropout=0.2)
+    with pytest.raises(Exception, match=r"dropout = 1.0 is outside the allowed range \[0, 1\)"):
+        TrainConfig(dropout=1.0)
     rec = tmp_path / "rec.npz"
     moving_recording(rec)
     assert main(["pose", "train", "--data", str(rec), "--model", "mmpose", "--targets", "root",
@@ -343,3 +348,11 @@ def test_root_targets_are_refused_for_other_models(tmp_path, capsys, moving_reco
     assert main(["pose", "train", "--data", str(rec), "--preset", "paper", "--bone-weight", "1",
                  "-o", str(tmp_path / "y.pt")]) == 2
     assert "--bone-weight 1.0 conflicts with --preset paper" in capsys.readouterr().err
+
+
+def test_dropout_option_sets_the_point_models_dense_dropout(toy):
+    small = {k: v for k, v in TINY.items() if k != "mlp_dropout"}
+    m = train_model(toy(16), None, TrainConfig(model="points", epochs=1, batch_size=8, progress=False, dropout=0.3),
+                    model_config=small)
+    assert m.net.config.mlp_dropout == 0.3
+    assert {mod.p for mod in m.net.modules() if isinstance(mod, torch.nn.Dropout)} == {0.3}
