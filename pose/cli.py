@@ -320,15 +320,18 @@ _WINDOW_OPTIONS = ("window", "chunk_frames")
 
 
 def _train_settings(args) -> dict:
-    """TrainConfig fields from the options, ``--preset`` applied (a conflicting explicit option is an error)."""
+    """TrainConfig fields from the options, ``--preset`` applied (a conflicting explicit option is an error).
+
+    Only what the options and the preset set: :class:`pose.train.TrainConfig` fills the rest with its
+    defaults, the model's own among them (:data:`pose.train.MODEL_DEFAULTS`).
+    """
     from .errors import ParameterError
-    from .train import DEFAULT_MODEL, MODEL_DEFAULTS, OTHER_MODEL_DEFAULTS
+    from .train import DEFAULT_MODEL
 
     given = {"model": args.model, "order": args.order, "third": args.third, "batch_size": args.batch_size,
              "lr": args.lr, "weight_decay": args.weight_decay, "epochs": args.epochs, "patience": args.patience,
              "optimizer": args.optimizer, "schedule": args.schedule, "bone_weight": args.bone_weight}
-    out = {"model": DEFAULT_MODEL, "order": "grid", "third": "power", "batch_size": 64, "lr": 1e-3,
-           "weight_decay": 0.0, "epochs": 30, "target_scaling": "standard", "optimizer": "adam"}
+    out = {}
     if args.preset == "paper":
         for key, value in _PAPER.items():
             if key != "epochs" and given.get(key) is not None and given[key] != value:
@@ -337,17 +340,16 @@ def _train_settings(args) -> dict:
         out.update(_PAPER)
         epochs = given["epochs"] if given["epochs"] is not None else out["epochs"]
         out["patience"] = max(1, int(epochs))  # a fixed number of epochs, as the paper trains
-    for key, value in MODEL_DEFAULTS.get(given["model"] or out["model"], OTHER_MODEL_DEFAULTS).items():
-        out.setdefault(key, value)  # the model's own best measured settings (pose/RESULTS_NLP.md), below explicit options
     out.update({k: v for k, v in given.items() if v is not None})
+    model = out.setdefault("model", DEFAULT_MODEL)
     for key in dict.fromkeys(_TEMPORAL_OPTIONS + _POINT_OPTIONS):  # a model's own options: refused for another
         value = getattr(args, key)
         if value is not None and value is not False:
             models = ("temporal", "points") if key in _WINDOW_OPTIONS else \
                 ("temporal",) if key in _TEMPORAL_OPTIONS else ("points",)
-            if out["model"] not in models:
+            if model not in models:
                 raise ParameterError(f"--{key.replace('_', '-')} applies to --model {' or '.join(models)} only; "
-                                     f"this trains {out['model']!r}")
+                                     f"this trains {model!r}")
             out[key] = value
     if args.preset == "paper" and args.augment_shift_m:
         raise ParameterError("--augment-shift-m conflicts with --preset paper (the paper does not augment)")

@@ -202,17 +202,20 @@ def test_point_model_defaults_are_its_measured_recipe():
     parser = argparse.ArgumentParser()
     register(parser.add_subparsers())
 
-    def settings(*extra):
-        return _train_settings(parser.parse_args(["pose", "train", "--data", "x", "-o", "m.pt", *extra]))
+    def settings(*extra):  # what `pose train` trains with
+        return TrainConfig(**_train_settings(parser.parse_args(["pose", "train", "--data", "x", "-o", "m.pt",
+                                                                *extra])))
 
     s = settings("--model", "points")
-    assert (s["schedule"], s["patience"]) == ("plateau", 10)
+    assert (s.schedule, s.patience) == ("plateau", 10)
     s = settings("--model", "points", "--schedule", "constant", "--patience", "3")
-    assert (s["schedule"], s["patience"]) == ("constant", 3)
+    assert (s.schedule, s.patience) == ("constant", 3)
     s = settings()
-    assert (s["model"], s["schedule"], s["patience"]) == ("points", "plateau", 10)
+    assert (s.model, s.schedule, s.patience) == ("points", "plateau", 10)
     s = settings("--model", "mmpose")
-    assert (s["model"], s["schedule"], s["patience"]) == ("mmpose", "constant", 6)
+    assert (s.model, s.schedule, s.patience) == ("mmpose", "constant", 6)
+    s = settings("--preset", "paper", "--epochs", "12")
+    assert (s.model, s.schedule, s.patience, s.epochs, s.target_scaling) == ("mmpose", "constant", 12, 12, "unit")
     cfg = TrainConfig()
     assert (cfg.model, cfg.schedule, cfg.patience, cfg.window) == ("points", "plateau", 10, 1)
     assert (TrainConfig(model="temporal").schedule, TrainConfig(model="temporal").patience) == ("constant", 6)
