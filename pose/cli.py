@@ -207,7 +207,8 @@ def register(sub) -> None:
     model.add_argument("--third", default=None, choices=_THIRDS,
                    help="mm-Pose image third channel: power (paper), constant, density (points per cell) or "
                         "cross (the other plane's coordinate); for data without power (default power)")
-    training.add_argument("--epochs", type=int, default=None, help="most epochs (default 30)")
+    training.add_argument("--epochs", type=int, default=None, help="most epochs (default 100 for --model points, which early "
+                          "stopping ends first; 30 for the others)")
     training.add_argument("--augment-shift-m", type=float, default=0.0,
                    help="translation augmentation: move each training frame by up to this many metres in x and "
                         "y, anew every epoch (default 0: off)")

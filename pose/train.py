@@ -45,8 +45,10 @@ SCHEDULES = ("constant", "plateau")
 DEFAULT_MODEL = "points"
 #: Training settings that differ by model when not given: the point-set model's measured best (a learning
 #: rate halved on plateaus, which needs the longer patience; pose/RESULTS_NLP.md); the others'.
-MODEL_DEFAULTS = {"points": {"schedule": "plateau", "patience": 10}}
-OTHER_MODEL_DEFAULTS = {"schedule": "constant", "patience": 6}
+#: The point-set model runs until early stopping ends it, 100 epochs at most (runs allowed 60 or 100 stopped
+#: after 29 to 60; at 30 the simulated runs were still improving: pose/RESULTS.md).
+MODEL_DEFAULTS = {"points": {"schedule": "plateau", "patience": 10, "epochs": 100}}
+OTHER_MODEL_DEFAULTS = {"schedule": "constant", "patience": 6, "epochs": 30}
 #: Length unit of the bone-length term of the loss (:class:`TrainConfig` ``bone_weight``): its squared errors
 #: are in this unit, near the spread of a joint's coordinate, so that a weight of 1 weighs it like the MSE.
 BONE_LOSS_UNIT_M = 0.1
@@ -60,8 +62,9 @@ class TrainConfig:
     ----------
     model : {"points", "mmpose", "temporal", "mars", "mean"}
         Network (default :data:`DEFAULT_MODEL`, the point-set model).
-    epochs : int
-        Most epochs.
+    epochs : int or None
+        Most epochs (None: the model's default, :data:`MODEL_DEFAULTS`: 100
+        for the point-set model, which early stopping ends first, 30 for the others).
     batch_size : int
     lr : float
         Adam learning rate.
@@ -175,7 +178,7 @@ class TrainConfig:
     """
 
     model: str = DEFAULT_MODEL
-    epochs: int = 30
+    epochs: int | None = None
     batch_size: int = 64
     lr: float = 1e-3
     weight_decay: float = 0.0

@@ -217,7 +217,8 @@ def test_point_model_defaults_are_its_measured_recipe():
     s = settings("--preset", "paper", "--epochs", "12")
     assert (s.model, s.schedule, s.patience, s.epochs, s.target_scaling) == ("mmpose", "constant", 12, 12, "unit")
     cfg = TrainConfig()
-    assert (cfg.model, cfg.schedule, cfg.patience, cfg.window) == ("points", "plateau", 10, 1)
+    assert (cfg.model, cfg.schedule, cfg.patience, cfg.window, cfg.epochs) == ("points", "plateau", 10, 1, 100)
+    assert (TrainConfig(model="mmpose").epochs, TrainConfig(epochs=7).epochs) == (30, 7)
     assert (TrainConfig(model="temporal").schedule, TrainConfig(model="temporal").patience) == ("constant", 6)
 
 
