@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import itertools
 import json
 import os
 import re
@@ -408,17 +409,29 @@ def _task_failure(task, exc: BaseException) -> dict:
 
 
 def task_chunks(tasks, n_threads: int) -> list:
-    """``tasks`` in runs of consecutive tasks, one run per Dask task: at most :data:`CHUNK_TASKS_MAX` a run and
-    at least :data:`CHUNKS_PER_THREAD` runs per worker thread (where there are that many tasks).
+    """``tasks`` in runs of consecutive tasks, one run per Dask task: at most :data:`CHUNK_TASKS_MAX` a run, at
+    least :data:`CHUNKS_PER_THREAD` runs per worker thread (where there are that many tasks), and as many runs as
+    a whole number of rounds of the threads needs, their lengths within one of each other.
+
+    The last condition is what keeps every worker busy to the end: 120 tasks in 15 runs of 8 on 2 workers leave
+    one worker idle for the 15th run (a fifteenth of the time); in 16 runs of 7 or 8 they finish together.
 
     Examples
     --------
     >>> [len(c) for c in task_chunks(list(range(40)), 2)], [len(c) for c in task_chunks(list(range(5)), 2)]
     ([5, 5, 5, 5, 5, 5, 5, 5], [1, 1, 1, 1, 1])
+    >>> [len(c) for c in task_chunks(list(range(120)), 2)]
+    [8, 8, 8, 8, 8, 8, 8, 8, 7, 7, 7, 7, 7, 7, 7, 7]
     """
     tasks = list(tasks)
-    size = max(1, min(CHUNK_TASKS_MAX, -(-len(tasks) // (CHUNKS_PER_THREAD * max(1, int(n_threads))))))
-    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
+    if not tasks:
+        return []
+    threads = max(1, int(n_threads))
+    n_runs = max(-(-len(tasks) // CHUNK_TASKS_MAX), CHUNKS_PER_THREAD * threads)
+    n_runs = min(len(tasks), -(-n_runs // threads) * threads)  # whole rounds of the threads
+    size, longer = divmod(len(tasks), n_runs)
+    bounds = list(itertools.accumulate((size + (k < longer) for k in range(n_runs)), initial=0))
+    return [tasks[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def run_chunk(tasks, out_dir, fn=None) -> list:

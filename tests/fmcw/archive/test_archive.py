@@ -346,3 +346,16 @@ def test_every_archive_command_offers_the_engines_the_engine_runs():
     _add_engine_options(p, "address")
     action = next(a for a in p._actions if a.dest == "engine")
     assert tuple(action.choices) == ENGINES and action.default in ENGINES
+
+
+@pytest.mark.parametrize("n_tasks", [1, 5, 7, 24, 40, 120, 121, 500])
+@pytest.mark.parametrize("threads", [1, 2, 3, 8])
+def test_task_chunks_keep_order_and_fill_every_round_of_workers(n_tasks, threads):
+    from fmcw.archive.engine import CHUNK_TASKS_MAX, task_chunks
+
+    chunks = task_chunks(list(range(n_tasks)), threads)
+    assert [t for c in chunks for t in c] == list(range(n_tasks))  # each task once, in order
+    sizes = [len(c) for c in chunks]
+    assert max(sizes) <= CHUNK_TASKS_MAX and max(sizes) - min(sizes) <= 1
+    # whole rounds: the last Dask tasks keep every worker busy, unless each task is a chunk already
+    assert len(chunks) % threads == 0 or len(chunks) == n_tasks
