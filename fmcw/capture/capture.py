@@ -300,22 +300,6 @@ def check_frame_bytes(layout, source, limits=None) -> int:
     )
 
 
-class _ClosedStream:
-    """What a closed :class:`Capture` reads from: every read is refused by name."""
-
-    def __init__(self, path, end):
-        self.path, self.end = path, end
-
-    def read(self, lo, hi):
-        raise CaptureError(f"{self.path}: the capture is closed; open it again to read frames")
-
-    def verify(self):
-        self.read(0, 0)
-
-    def close(self):
-        pass
-
-
 class Capture:
     """A DCA1000 capture opened by :func:`open_capture`.
 
@@ -730,9 +714,9 @@ class Capture:
         return damaged
 
     def close(self) -> None:
-        """Close the capture's files; reading it afterwards raises :class:`~fmcw.errors.CaptureError`."""
+        """Close the capture's files; reading it afterwards raises :class:`~fmcw.errors.CaptureError`
+        (:func:`~fmcw.capture.streams.closed_error`)."""
         self._stream.close()
-        self._stream = _ClosedStream(self.paths[0] if self.paths else "capture", self._stream.end)
 
     def __enter__(self):
         return self

@@ -70,7 +70,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import CaptureError, FmcwError, ParameterError
-from .streams import file_size, open_raw
+from .streams import closed_error, file_size, open_raw
 
 __all__ = [
     "MAGIC",
@@ -619,7 +619,7 @@ class CompressedStream:
         payload = np.empty(int(self._payload[k]), np.uint8)  # not zero-filled: readinto fills it
         with self._lock:
             if self._file is None:
-                raise CaptureError(f"{self.path}: the capture was closed")
+                raise closed_error(self.path)
             self._file.seek(int(self._off[k]) + _BLOCK_BYTES)
             got = self._file.readinto(payload)
         if got != len(payload):

@@ -19,7 +19,7 @@ from numpy.lib.stride_tricks import as_strided
 from ..errors import CaptureError, FmcwError
 from ..untrusted import describe_file_mode, open_untrusted
 
-__all__ = ["FileStream", "PacketStream", "open_raw", "file_size", "regular_capture_file"]
+__all__ = ["FileStream", "PacketStream", "open_raw", "file_size", "regular_capture_file", "closed_error"]
 
 
 def regular_capture_file(path) -> Path:
@@ -58,6 +58,11 @@ def open_raw(path: Path, buffering: int = 0):
         raise CaptureError(f"{path}: cannot open: {exc}") from None
 
 
+def closed_error(path) -> CaptureError:
+    """What a stream raises when it is read after :meth:`close` (every stream of a capture says the same)."""
+    return CaptureError(f"{path}: the capture is closed; open it again to read frames")
+
+
 def _read_exact(f, offset: int, out) -> None:
     """Fill the writable buffer ``out`` from ``offset`` of ``f``."""
     mv = memoryview(out).cast("B")
@@ -82,9 +87,12 @@ class FileStream:
         self._starts = np.concatenate([[0], np.cumsum(np.array(sizes, dtype=np.int64))]).astype(np.int64)
         self.start = 0
         self.end = int(self._starts[-1])
+        self._closed = False
 
     def read(self, lo: int, hi: int) -> np.ndarray:
         """Bytes ``[lo, hi)`` (zero beyond the end)."""
+        if self._closed:
+            raise closed_error(self.paths[0])
         lo_c, hi_c = max(lo, 0), min(hi, self.end)
         if hi_c <= lo_c:
             return np.zeros(max(0, hi - lo), np.uint8)
@@ -107,13 +115,16 @@ class FileStream:
             if f is not None:
                 f.close()
         self._files = [None] * len(self._files)
+        self._closed = True
 
 
 class PacketStream:
     """ADC bytes of the kept packets of a :class:`~fmcw.capture.index.PacketIndex`."""
 
     def __init__(self, path: Path, index, start: int):
+        self.path = Path(path)
         self._file = open_raw(path) if not index.empty else None
+        self._closed = False
         self.index = index
         r = index.runs
         self._bc0 = r["bc0"]
@@ -127,6 +138,8 @@ class PacketStream:
 
     def read(self, lo: int, hi: int) -> np.ndarray:
         """Bytes ``[lo, hi)`` of the stream; bytes no packet carried are 0."""
+        if self._closed:
+            raise closed_error(self.path)
         out = np.zeros(max(0, hi - lo), np.uint8)
         if hi <= lo or self._bc0.size == 0:
             return out
@@ -156,3 +169,4 @@ class PacketStream:
         if self._file is not None:
             self._file.close()
             self._file = None
+        self._closed = True

@@ -458,3 +458,18 @@ def test_a_forged_block_number_is_not_believed(tmp_path, small_cfg):
     assert s.n_blocks <= 3
     assert s.read(0, cfg.frame_bytes).size == cfg.frame_bytes
     s.close()
+
+
+@pytest.mark.parametrize("fmt, name", [("studio", "adc_data.bin"), ("packets", "adc_data.pkt"),
+                                       ("pcap", "adc_data.pcap"), ("compressed", "adc_data.fmcwz")])
+def test_a_closed_capture_of_any_format_refuses_reads_by_name(tmp_path, small_cfg, fmt, name):
+    from fmcw.errors import CaptureError
+
+    cfg_path, cfg = small_cfg
+    frames = _frames(cfg, 2)
+    path = write_capture(tmp_path / name, frames, cfg, format=fmt)[0]
+    cap = open_capture(path, cfg)
+    assert np.array_equal(cap[1], frames[1])
+    cap.close()
+    with pytest.raises(CaptureError, match="the capture is closed; open it again"):
+        cap[0]  # block 0 is not in the compressed reader's cache: read from the (closed) file
