@@ -46,6 +46,7 @@ from .resolved import (
     PeakGrouping,
     Profile,
     PARTS,
+    PART_TYPES,
     Layout,
     Refusal,
     Resolved,
@@ -556,13 +557,10 @@ for _name, _part_name in ALIASES.items():
     setattr(RadarConfig, _name, _alias(_name, _part_name))
 del _name, _part_name
 
-_PART_TYPES = {"layout": Layout, "tdm": Tdm, "profile": Profile, "sweep": Sweep, "adc": Adc, "timing": Timing,
-               "processing": Processing}
-
 
 def _unknown_attribute(owner, name) -> str:
     """The AttributeError message for ``name``: the parts that hold a field of that name, or close names."""
-    holders = [part for part, kind in _PART_TYPES.items() if name in {f.name for f in fields(kind)}]
+    holders = [part for part, kind in PART_TYPES.items() if name in {f.name for f in fields(kind)}]
     if holders:
         where = " or ".join(f"cfg.{part}.{name}" for part in holders)
         return f"{owner!r} object has no attribute {name!r}; it is a field of a profile part: {where}"

@@ -28,6 +28,7 @@ __all__ = [
     "Resolved",
     "Refusal",
     "PARTS",
+    "PART_TYPES",
     "Profile",
     "Chirp",
     "Frame",
@@ -396,9 +397,11 @@ class Refusal:
         return f"Refusal({str(self.error())!r})"
 
 
-#: The declared parts of a :class:`~fmcw.config.RadarConfig`, each an attribute of it and a field of
-#: :class:`Resolved`: a frozen dataclass (or a :class:`Refusal`).
-PARTS = ("layout", "tdm", "profile", "sweep", "adc", "timing", "processing")
+#: The declared parts of a :class:`~fmcw.config.RadarConfig` and their types, each an attribute of it and a
+#: field of :class:`Resolved`: a frozen dataclass (or a :class:`Refusal`).
+PART_TYPES = {"layout": Layout, "tdm": Tdm, "profile": Profile, "sweep": Sweep, "adc": Adc, "timing": Timing,
+              "processing": Processing}
+PARTS = tuple(PART_TYPES)
 
 
 @dataclass(frozen=True)
