@@ -23,6 +23,7 @@ import numpy as np
 from fmcw.errors import ParameterError
 from fmcw.pointcloud import DEFAULT_POWER_FIELD
 from fmcw.provenance import pose_chain_options, pose_power_field
+from pose.data.dataset import cloud_rows
 
 from .associate import RADARS, Associator
 from .stages import Closed, DropOldestQueue, StageMeter
@@ -42,11 +43,7 @@ class Skeleton(dict):
 
 def cloud_xyzp(cloud, power_field: str = DEFAULT_POWER_FIELD) -> np.ndarray:
     """float32 ``(n, 5)`` rows ``x, y, z, power, velocity`` (pose.data.CLOUD_COLUMNS) of a PointCloud."""
-    p = cloud.points
-    out = np.empty((p.shape[0], 5), np.float32)  # column by column: a third of np.stack's time at live sizes
-    for j, name in enumerate(("x_m", "y_m", "z_m", power_field, "velocity_mps")):
-        out[:, j] = p[name]
-    return out
+    return cloud_rows(cloud.points, power_field)
 
 
 def rd_image(chain, size: int = 64) -> dict:

@@ -19,11 +19,25 @@ from fmcw.pointcloud import DEFAULT_POWER_FIELD
 from ..errors import DatasetError, ParameterError
 from ..skeleton import N_JOINTS
 
-__all__ = ["CLOUD_COLUMNS", "Clouds", "PoseDataset"]
+__all__ = ["CLOUD_COLUMNS", "Clouds", "PoseDataset", "cloud_rows"]
 
 #: Columns of :attr:`Clouds.points`: position (m), power (dB, any reference:
 #: it is normalised by bounds fitted on training data), radial velocity (m/s).
 CLOUD_COLUMNS = ("x_m", "y_m", "z_m", "power_db", "velocity_mps")
+
+
+def cloud_rows(points, power_field: str = DEFAULT_POWER_FIELD) -> np.ndarray:
+    """float32 ``(n, 5)`` rows in :data:`CLOUD_COLUMNS` order of structured points (``fmcw.pointcloud.POINT_DTYPE``),
+    ``power_field`` in the power column.
+
+    Filled column by column (a third of ``np.stack``'s time at live frame sizes).
+    """
+    if power_field not in points.dtype.names:
+        raise ParameterError(f"power_field = {power_field!r} is not a point field; known: {points.dtype.names}")
+    out = np.empty((points.shape[0], len(CLOUD_COLUMNS)), np.float32)
+    for j, name in enumerate(("x_m", "y_m", "z_m", power_field, "velocity_mps")):
+        out[:, j] = points[name]
+    return out
 
 
 @dataclass
@@ -85,13 +99,7 @@ class Clouds:
             Which POINT_DTYPE field feeds the power column (``"snr_db"``,
             ``"power_db"``, ``"rcs_db"`` or ``"rcs_dbsm"``).
         """
-        rows = []
-        for pc in clouds:
-            p = pc.points
-            if power_field not in p.dtype.names:
-                raise ParameterError(f"power_field = {power_field!r} is not a point field; known: {p.dtype.names}")
-            rows.append(np.stack([p["x_m"], p["y_m"], p["z_m"], p[power_field], p["velocity_mps"]], axis=-1))
-        return cls.from_list(rows)
+        return cls.from_list([cloud_rows(pc.points, power_field) for pc in clouds])
 
     def __len__(self) -> int:
         return int(self.offsets.size - 1)
