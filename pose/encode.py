@@ -345,6 +345,17 @@ def _frame_points(points) -> np.ndarray:
     return p
 
 
+def _kept_plan(encoder, settings: tuple, build):
+    """``encoder``'s kernel constants for ``settings`` and its current bounds: the ones kept in ``encoder._plan``
+    while neither changed, else ``build()``'s, kept with a copy of the bounds (changed in place, they are seen)."""
+    kept = encoder._plan
+    if kept is not None and kept[0] == settings and kept[1] == encoder.bounds:
+        return kept[2]
+    plan = build()
+    encoder._plan = (settings, None if encoder.bounds is None else dict(encoder.bounds), plan)
+    return plan
+
+
 def _bounds32(bounds, keys):
     """float32 ``(3, 3)``: rows lo, hi, span of the ``bounds`` ``keys`` (None: 0, 0, 1), as :func:`normalise`
     takes them (span 1 where high == low); refuses bounds that :func:`normalise` refuses."""
@@ -699,10 +710,9 @@ class ImageEncoder:
         "bounds": float32 (2, 3, 3) lo, hi, span of (depth, other, third) per branch, "order": code,
         "ring_dr", "ring_dc": the grid order's search steps}``.
         """
-        key = (self.size, self.order, self.third, self.bounds)
-        kept = self._plan
-        if kept is not None and kept[0] == key:
-            return kept[1]
+        return _kept_plan(self, (self.size, self.order, self.third), self._build_plan)
+
+    def _build_plan(self):
         self._need_bounds()
         if self.third == "density":
             plan = None
@@ -716,7 +726,6 @@ class ImageEncoder:
             plan = {"cols": np.array([[_X, third_col[0]], [_Z, third_col[1]]], np.int64), "bounds": bounds,
                     "order": _ORDER_CODE[self.order], "ring_dr": ring_dr, "ring_dc": ring_dc,
                     "third_keys": third_key}
-        self._plan = ((self.size, self.order, self.third, dict(self.bounds)), plan)
         return plan
 
     def _encode_fast(self, cloud_xy, cloud_xz, out, plan):
@@ -960,16 +969,13 @@ class PointEncoder:
         """:func:`_encode_frame_points`' constants, made once per (max_points, bounds) and kept:
         ``{"centre": float32 (3,), "scale": float32 (1,), "bounds": float32 (2, 3) lo, hi, span of velocity and
         power}``."""
-        key = (self.max_points, self.bounds)
-        kept = self._plan
-        if kept is not None and kept[0] == key:
-            return kept[1]
+        return _kept_plan(self, (self.max_points,), self._build_plan)
+
+    def _build_plan(self) -> dict:
         if self.bounds is None:
             raise ParameterError("the encoder has no bounds: call fit(training_data) first")
-        plan = {"centre": self.centre_m, "scale": np.array([self.scale_m], np.float32),
+        return {"centre": self.centre_m, "scale": np.array([self.scale_m], np.float32),
                 "bounds": np.ascontiguousarray(_bounds32(self.bounds, ("velocity_mps", "power_db")).T)}
-        self._plan = ((self.max_points, dict(self.bounds)), plan)
-        return plan
 
     def to_dict(self) -> dict:
         if self.bounds is None:
