@@ -42,8 +42,7 @@ def track_skeletons(encoder, predict, track_frame, r1, r2, centre_xy_m=None):
         people, offsets = recentre_people(people, track_frame.tracks, centre_xy_m)
     out = []
     for (tid, mine, mine_r2), off in zip(people, offsets):
-        x = encoder.encode_frame(np.asarray(mine, np.float32).reshape(-1, 5),
-                                 np.asarray(mine_r2, np.float32).reshape(-1, 5))
+        x = encoder.encode_frame(mine, mine_r2)
         joints = np.asarray(predict(x), np.float32).reshape(-1, 25, 3)[0].copy()
         joints[:, :2] -= off.astype(np.float32)
         out.append([tid, joints])

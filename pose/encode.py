@@ -335,10 +335,13 @@ def _encode_frame_points(p_a, p_b, two, centre, scale, bounds, out, clipped):
 
 
 def _frame_points(points) -> np.ndarray:
-    """One frame's points as the kernels read them: float32 C-contiguous ``(n, 5)`` (pose.data.CLOUD_COLUMNS)."""
+    """One frame's points as the kernels read them: float32 C-contiguous ``(n, 5)`` (pose.data.CLOUD_COLUMNS);
+    an empty input of any shape (``[]``) is no point."""
     p = points
     if type(p) is not np.ndarray or p.dtype != np.float32 or not p.flags.c_contiguous:
         p = np.ascontiguousarray(p, dtype=np.float32)
+    if p.size == 0:
+        return p.reshape(0, 5)
     if p.ndim != 2 or p.shape[1] != 5:
         raise ParameterError(f"a frame's points must have shape (n_points, 5) with columns (x, y, z, power, "
                              f"velocity), got {p.shape}")

@@ -628,9 +628,7 @@ class TemporalPredictor:
         """Encode one frame's cloud(s) (``(n, 5)`` arrays, :data:`pose.data.CLOUD_COLUMNS`) and :meth:`step`."""
         if self.encoder is None:
             raise ParameterError("step_clouds needs the model's encoder: build the predictor from a PoseModel")
-        c1 = np.asarray(cloud_xy, np.float32).reshape(-1, 5)
-        c2 = None if cloud_xz is None else np.asarray(cloud_xz, np.float32).reshape(-1, 5)
-        return self.step(self.encoder.encode_frame(c1, c2)[0])
+        return self.step(self.encoder.encode_frame(cloud_xy, cloud_xz)[0])
 
 
 class _Part(nn.Module):

@@ -166,6 +166,8 @@ def test_a_frame_of_the_wrong_shape_is_refused(enc):
     wide = np.zeros((12, 10), np.float64)
     wide[:, ::2] = pts
     np.testing.assert_array_equal(enc.encode_frame(wide[:, ::2]), enc.encode_frame(pts))
+    # an empty list is a frame without points
+    np.testing.assert_array_equal(enc.encode_frame([], []), enc.encode_frame(np.zeros((0, 5)), np.zeros((0, 5))))
 
 
 def test_encoder_without_bounds_is_refused():
