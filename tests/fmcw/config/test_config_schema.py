@@ -210,7 +210,7 @@ def _part_value(cfg, key):
 def _readable_names():
     """Every name a profile answers: its parts, typed views, the summary aliases and each part's fields."""
     names = list(radar._RESOLVED_NAMES) + list(radar.ALIASES)
-    for part, kind in radar._PART_TYPES.items():
+    for part, kind in resolved.PART_TYPES.items():
         names += [f"{part}.{f.name}" for f in dataclasses.fields(kind)]
     return names
 
